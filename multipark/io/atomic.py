@@ -1,0 +1,75 @@
+"""Atomic file writing: a temporary file in the target folder, then ``os.replace``."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+from multipark.io.errors import InputError
+
+
+def check_writable(path: str | os.PathLike) -> Path:
+    """Fail early, before any work, when ``path`` cannot be written.
+
+    Raises:
+        InputError: the folder is missing or not writable, or ``path`` is a folder.
+    """
+    path = Path(path)
+    parent = path.parent if str(path.parent) else Path(".")
+    if path.is_dir():
+        raise InputError("is a directory, cannot write a file there", file=str(path))
+    if not parent.is_dir():
+        raise InputError(f"output folder {str(parent)!r} does not exist", file=str(path))
+    if not os.access(parent, os.W_OK):
+        raise InputError(f"output folder {str(parent)!r} is not writable", file=str(path))
+    return path
+
+
+def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically; a crash leaves the old file or the new one."""
+    path = check_writable(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_json_atomic(path: str | os.PathLike, obj, indent: int | None = None) -> None:
+    """Serialise ``obj`` as JSON (no NaN/inf allowed) and write it atomically."""
+    text = json.dumps(obj, indent=indent, allow_nan=False)
+    write_bytes_atomic(path, (text + "\n").encode("utf-8"))
+
+
+def read_json(path: str | os.PathLike):
+    """Read a JSON file; missing, unreadable or malformed files raise :class:`InputError`.
+
+    NaN and ±Infinity literals are refused.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError("no such file", file=str(path)) from None
+    except IsADirectoryError:
+        raise InputError("is a directory, expected a JSON file", file=str(path)) from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise InputError(f"cannot read: {e}", file=str(path)) from None
+
+    def _bad_constant(name):
+        raise ValueError(f"non-finite number {name} is not allowed")
+
+    try:
+        return json.loads(text, parse_constant=_bad_constant)
+    except json.JSONDecodeError as e:
+        raise InputError(f"malformed JSON at line {e.lineno} column {e.colno}: {e.msg}", file=str(path)) from None
+    except (ValueError, RecursionError) as e:
+        raise InputError(f"malformed JSON: {e}", file=str(path)) from None
