@@ -14,10 +14,14 @@ piece is ``h·(hκ)²/24`` (0.3 mm for h = 0.5 m, κ = 0.25 m⁻¹).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import torch
 
 from multipark.geometry.se2 import wrap_angle
+
+if TYPE_CHECKING:  # torch is imported where it is used, so numpy-only users do not load it
+    import torch
 
 
 def integrate_chunk(start, ds, kappa, gear) -> np.ndarray:
@@ -64,6 +68,8 @@ def integrate_chunk_torch(start: torch.Tensor, ds: torch.Tensor, kappa: torch.Te
     Returns:
         ``(..., Np + 1, 3)`` poses including the start.
     """
+    import torch
+
     h = (gear * ds).expand(kappa.shape[:-1]).unsqueeze(-1)
     dpsi = h * kappa
     zero = torch.zeros_like(dpsi[..., :1])

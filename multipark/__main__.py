@@ -1,0 +1,3 @@
+from multipark.cli.main import main
+
+raise SystemExit(main())

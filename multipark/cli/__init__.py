@@ -1,0 +1,1 @@
+"""The ``multipark`` command line (DESIGN.md §6)."""

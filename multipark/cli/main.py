@@ -1,0 +1,44 @@
+"""Entry point: ``multipark VERB ...``. Each verb lives in its own module with ``add_parser``/``run``."""
+
+from __future__ import annotations
+
+import sys
+import warnings
+
+from multipark.cli import demo_cmd, evaluate_cmd, scenes_cmd, show_cmd
+from multipark.cli.args import OneLineParser
+from multipark.io.errors import InputError
+
+VERBS = (scenes_cmd, show_cmd, evaluate_cmd, demo_cmd)
+
+
+def build_parser() -> OneLineParser:
+    parser = OneLineParser(prog="multipark", description="MultiPark: learned multimodal, multi-segment parking "
+                                                         "planning — data engine, planners, metrics.")
+    from multipark import __version__
+
+    parser.add_argument("--version", action="version", version=f"multipark {__version__}")
+    sub = parser.add_subparsers(dest="verb", metavar="VERB", parser_class=OneLineParser)
+    sub.required = True
+    for verb in VERBS:
+        verb.add_parser(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line; returns the exit code (2 on bad input, with one line on stderr)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    warnings.formatwarning = lambda msg, cat, *a, **k: f"multipark: warning: {msg}\n"
+    try:
+        return int(args.run(args) or 0)
+    except InputError as e:
+        sys.stderr.write(f"multipark {args.verb}: error: {e}\n")
+        return 2
+    except KeyboardInterrupt:
+        sys.stderr.write(f"multipark {args.verb}: interrupted\n")
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,1 @@
+"""Training samples: features (what the model sees) and targets (what it learns), built apart."""

@@ -1,0 +1,1 @@
+"""The training-data engine: scenes → expert solutions → sharded samples (resumable)."""

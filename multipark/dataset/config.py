@@ -1,0 +1,90 @@
+"""Dataset configuration: what to generate, in which mix, and how the expert is run."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict, dataclass, field, fields
+
+import yaml
+
+from multipark.io.errors import InputError
+
+DATASET_FORMAT_VERSION = 1
+
+
+@dataclass(frozen=True)
+class DatasetConfig:
+    """A dataset recipe. Two directories built from equal configs hold identical samples."""
+
+    scenes: int = 3000  # number of scenes (lots × targets) to generate
+    seed: int = 0  # generator seed; test suites use other seeds (multipark.dataset.splits)
+    difficulty_mix: dict = field(default_factory=lambda: {"normal": 0.4, "complex": 0.35, "extreme": 0.25})
+    # share of scenes per difficulty (normalised)
+    type_mix: dict = field(default_factory=lambda: {"perpendicular": 0.4, "parallel": 0.3, "angled": 0.3})
+    # share of scenes per slot type (normalised)
+    shard_size: int = 50  # scenes per shard file
+    expert_time_limit: float = 5.0  # seconds per scene for the expert, all solutions together
+    shift_starts: bool = True  # also start samples at every gear shift point of each solution
+    along_starts: int = 1  # extra samples at random points along the first segment of each solution
+    max_segments: int = 8  # solutions with more gear segments are not used as samples
+    pieces: int = 16  # N_p: pieces per curvature chunk stored with each segment
+
+    def __post_init__(self):
+        for name in ("scenes", "shard_size", "pieces", "max_segments"):
+            if int(getattr(self, name)) <= 0:
+                raise InputError(f"must be positive, got {getattr(self, name)}", field=name)
+        if self.along_starts < 0:
+            raise InputError("must not be negative", field="along_starts")
+        if self.expert_time_limit <= 0:
+            raise InputError("must be positive", field="expert_time_limit")
+        for name, allowed in (("difficulty_mix", ("normal", "complex", "extreme")),
+                              ("type_mix", ("perpendicular", "parallel", "angled"))):
+            mix = getattr(self, name)
+            if not isinstance(mix, dict) or not mix:
+                raise InputError("expected a mapping of name to share", field=name)
+            for k, v in mix.items():
+                if k not in allowed:
+                    raise InputError(f"unknown key {k!r}, expected one of {', '.join(allowed)}", field=name)
+                if not isinstance(v, (int, float)) or v < 0:
+                    raise InputError(f"share of {k!r} must be a non-negative number", field=name)
+            if sum(mix.values()) <= 0:
+                raise InputError("shares sum to zero", field=name)
+
+    @property
+    def num_shards(self) -> int:
+        return (self.scenes + self.shard_size - 1) // self.shard_size
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    def digest(self) -> str:
+        """A short hash of everything that changes the samples."""
+        text = json.dumps({"format": DATASET_FORMAT_VERSION, **self.to_dict()}, sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+    @classmethod
+    def from_dict(cls, d: dict, source: str = "config") -> "DatasetConfig":
+        if not isinstance(d, dict):
+            raise InputError("expected a mapping", file=source)
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise InputError(f"unknown key {unknown[0]!r}", file=source, field=unknown[0])
+        try:
+            return cls(**d)
+        except InputError as e:
+            raise e.located(file=source) from None
+        except TypeError as e:
+            raise InputError(str(e), file=source) from None
+
+    @classmethod
+    def from_yaml(cls, path: str) -> "DatasetConfig":
+        try:
+            with open(path, encoding="utf-8") as f:
+                d = yaml.safe_load(f) or {}
+        except FileNotFoundError:
+            raise InputError("no such file", file=path) from None
+        except (OSError, yaml.YAMLError) as e:
+            raise InputError(f"cannot read YAML: {' '.join(str(e).split())}", file=path) from None
+        return cls.from_dict(d.get("dataset", d) if isinstance(d, dict) else d, source=path)

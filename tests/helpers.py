@@ -1,0 +1,47 @@
+"""Small hand-built scenes and paths shared by the tests (no generator, no ../shared)."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+
+from multipark.plan import Path, Plan, PlanFile, Segment
+from multipark.scenes.model import Obstacle, Scene, Slot, Target
+
+
+def box(cx: float, cy: float, w: float, h: float) -> np.ndarray:
+    """Axis-aligned rectangle ``(4, 2)`` centred at (cx, cy), counter-clockwise."""
+    return np.array([[cx - w / 2, cy - h / 2], [cx + w / 2, cy - h / 2], [cx + w / 2, cy + h / 2],
+                     [cx - w / 2, cy + h / 2]])
+
+
+def simple_scene(sid: str = "test-000") -> Scene:
+    """A perpendicular slot below an aisle along x, a parked car on each side of it."""
+    target_corners = box(0.0, -2.65, 2.8, 5.3)
+    return Scene(
+        id=sid, difficulty="normal", slot_type="perpendicular",
+        start=np.array([-6.0, 3.0, 0.0]),
+        target=Target(pose=np.array([0.0, -3.95, np.pi / 2]), corners=target_corners),
+        slots=[Slot(corners=box(-2.8, -2.65, 2.8, 5.3), occupied=True), Slot(corners=target_corners, occupied=False),
+               Slot(corners=box(2.8, -2.65, 2.8, 5.3), occupied=True)],
+        obstacles=[Obstacle("car", box(-2.8, -2.65, 1.9, 4.6)), Obstacle("car", box(2.8, -2.65, 1.9, 4.6)),
+                   Obstacle("wall", box(0.0, 9.0, 20.0, 0.3))],
+        bounds=np.array([-10.0, -6.0, 10.0, 10.0]),
+    )
+
+
+def scene_dict(sid: str = "test-000") -> dict:
+    return copy.deepcopy(simple_scene(sid).to_dict())
+
+
+def straight_plan(scene: Scene, length: float = 3.0, step: float = 0.25) -> Plan:
+    """A forward straight path from the scene start."""
+    s = np.arange(0.0, length + 1e-9, step)
+    x0, y0, yaw = scene.start
+    poses = np.stack([x0 + s * np.cos(yaw), y0 + s * np.sin(yaw), np.full_like(s, yaw)], axis=1)
+    return Plan(scene_id=scene.id, ok=True, time_ms=1.0, path=Path([Segment(1, poses)]))
+
+
+def plan_file_dict(scene: Scene) -> dict:
+    return PlanFile(planner="test", plans=[straight_plan(scene)]).to_dict()
