@@ -1,0 +1,63 @@
+"""``multipark expert``: plan scenes with the privileged expert (Hybrid A* + smoothing)."""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import sys
+from functools import partial
+
+from tqdm import tqdm
+
+from multipark.cli.args import positive_float, positive_int
+from multipark.io.atomic import check_writable
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("expert", help="plan scenes with the privileged expert planner",
+                       description="Plan every scene with the expert (Hybrid A* with Reeds-Shepp expansion, QP "
+                                   "smoothing, several cost profiles); writes plan JSON v1 with the best solution "
+                                   "as 'path' and the others as 'candidates'. A scene that cannot be solved gets "
+                                   "ok: false with the reason; the rest of the file is still planned.")
+    p.add_argument("scenes", help="scene file (.json)")
+    p.add_argument("--out", required=True, help="plan file to write (.json)")
+    p.add_argument("--workers", type=positive_int, default=1, help="parallel processes (default: 1)")
+    p.add_argument("--time-limit", type=positive_float, default=5.0,
+                   help="seconds per scene, all solutions together (default: 5)")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    p.set_defaults(run=run)
+
+
+def plan_all(scenes, time_limit: float, workers: int, progress: bool):
+    """Plans for ``scenes`` in order, with a progress bar, over ``workers`` processes."""
+    from multipark.expert.planner import plan_scene
+
+    job = partial(plan_scene, time_limit=time_limit)
+    bar = tqdm(total=len(scenes), desc="expert", unit="scene", disable=not progress, dynamic_ncols=True)
+    plans = []
+    try:
+        if workers > 1 and len(scenes) > 1:
+            with mp.get_context("spawn").Pool(min(workers, len(scenes))) as pool:
+                for plan in pool.imap(job, scenes, chunksize=1):
+                    plans.append(plan)
+                    bar.update(1)
+        else:
+            for scene in scenes:
+                plans.append(job(scene))
+                bar.update(1)
+    finally:
+        bar.close()
+    return plans
+
+
+def run(args) -> int:
+    from multipark.io.plan_io import write_plans
+    from multipark.io.scene_io import read_scenes
+    from multipark.plan import PlanFile
+
+    check_writable(args.out)
+    scenes = read_scenes(args.scenes)
+    plans = plan_all(scenes, args.time_limit, args.workers, not args.no_progress)
+    write_plans(args.out, PlanFile(planner="expert", plans=plans))
+    ok = sum(p.ok for p in plans)
+    sys.stdout.write(f"planned {ok}/{len(plans)} scenes; wrote {args.out}\n")
+    return 0

@@ -1,0 +1,24 @@
+"""``multipark suites``: write the fixed test suites (never trained on)."""
+
+from __future__ import annotations
+
+import sys
+
+from multipark.cli.args import positive_int
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("suites", help="write the fixed test suites (one scene file per difficulty)",
+                       description="Write test-normal.json, test-complex.json and test-extreme.json (mixed slot "
+                                   "types, seed 1001, which no training dataset may use).")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--count", type=positive_int, default=200, help="scenes per difficulty (default: 200)")
+    p.set_defaults(run=run)
+
+
+def run(args) -> int:
+    from multipark.dataset.splits import write_test_suites
+
+    for path in write_test_suites(args.out, args.count):
+        sys.stdout.write(f"wrote {path}\n")
+    return 0
