@@ -108,3 +108,24 @@ def test_demo(capsys, tmp_path):
 def test_console_entry_point_help():
     r = subprocess.run([sys.executable, "-m", "multipark", "--help"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0 and "scenes" in r.stdout and "evaluate" in r.stdout
+
+
+def test_expert_plans_and_reports_unsolvable_scenes(capsys, tmp_path):
+    from multipark.io import read_plans
+    from multipark.scenes.model import Obstacle
+    from tests.helpers import box
+
+    good = simple_scene("good")
+    walled = simple_scene("walled")  # a wall across the slot entrance: the target cannot be reached
+    walled.obstacles.append(Obstacle("wall", box(0.0, 0.4, 4.0, 0.3)))
+    f = tmp_path / "s.json"
+    from multipark.io import write_scenes
+    write_scenes(f, [good, walled])
+    code, out, err = run(capsys, "expert", str(f), "--out", str(tmp_path / "p.json"), "--time-limit", "2",
+                         "--no-progress")
+    assert code == 0, err
+    plans = {p.scene_id: p for p in read_plans(tmp_path / "p.json").plans}
+    assert plans["good"].ok and plans["good"].path is not None
+    assert not plans["walled"].ok and plans["walled"].error
+    code, out, err = run(capsys, "evaluate", str(f), str(tmp_path / "p.json"), "--no-progress")
+    assert code == 0 and "50.0%" in out  # one of two scenes parked

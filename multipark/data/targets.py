@@ -32,6 +32,8 @@ def build_targets(segments: list[tuple[int, np.ndarray]], start: np.ndarray, max
     way = np.zeros((ns, npc + 1, 3), dtype=np.float32)
     segments = segments[:ns]
     locals_ = [relative(start, np.asarray(p, dtype=float)) for _, p in segments]
+    if locals_:
+        locals_[0][0] = 0.0  # the path starts at the ego pose by definition (stored values are rounded)
     # one continuous heading along the whole path, starting near 0 in the ego frame
     yaw = np.unwrap(np.concatenate([loc[:, 2] for loc in locals_])) if locals_ else np.zeros(0)
     cut = np.cumsum([0] + [len(loc) for loc in locals_])

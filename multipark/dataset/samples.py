@@ -32,7 +32,7 @@ def solutions_of(plan: Plan) -> list[Path]:
 
 def _segment_record(seg: Segment, pieces: int) -> dict:
     ds, kappa, _ = segment_to_chunk(seg.poses, seg.gear, pieces)
-    return {"gear": int(seg.gear), "poses": np.round(seg.poses, 4).tolist(), "ds": round(float(ds), 6),
+    return {"gear": int(seg.gear), "poses": np.round(seg.poses, 5).tolist(), "ds": round(float(ds), 6),
             "kappa": np.round(kappa, 6).tolist()}
 
 
