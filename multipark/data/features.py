@@ -71,3 +71,11 @@ def build_features(scene: Scene, start: np.ndarray | None = None, bev: BEVConfig
         "obstacle_points": pts,
         "obstacle_mask": mask,
     }
+
+
+def bev_config_of(model_config) -> BEVConfig:
+    """The raster extent a model was built for (from its ``bev_*`` fields)."""
+    m = model_config
+    return BEVConfig(x_min=m.bev_x_max - m.bev_height * m.bev_resolution, x_max=m.bev_x_max,
+                     y_min=m.bev_y_max - m.bev_width * m.bev_resolution, y_max=m.bev_y_max,
+                     resolution=m.bev_resolution)

@@ -20,7 +20,7 @@ from tqdm import tqdm
 from multipark.dataset.config import DATASET_FORMAT_VERSION, DatasetConfig
 from multipark.dataset.samples import expand_samples
 from multipark.dataset.shards import open_dataset_dir, shard_is_complete, write_shard
-from multipark.dataset.splits import check_training_seed
+from multipark.dataset.splits import VAL_SEED, check_training_seed
 from multipark.io.errors import InputError
 from multipark.scenes.generator import TARGETS_PER_LOT, lot_scenes
 from multipark.scenes.model import Scene
@@ -85,7 +85,7 @@ def _finish_shard(config: DatasetConfig, k: int, results: dict[int, tuple]) -> d
 
 
 def build_dataset(root: str | Path, config: DatasetConfig, *, workers: int = 1, shards: tuple[int, int] | None = None,
-                  progress: bool = True) -> dict:
+                  progress: bool = True, validation: bool = False) -> dict:
     """Generate (or complete) a dataset directory.
 
     Args:
@@ -94,11 +94,16 @@ def build_dataset(root: str | Path, config: DatasetConfig, *, workers: int = 1, 
         workers: expert processes.
         shards: optional ``(first, end)`` shard index range.
         progress: show a progress bar.
+        validation: a validation set, whose seed must be the reserved validation seed.
 
     Returns:
         A summary: shards written now, shards already present, scenes planned now, seconds.
     """
-    check_training_seed(config.seed)
+    if validation:
+        if config.seed != VAL_SEED:
+            raise InputError(f"a validation dataset uses seed {VAL_SEED}, got {config.seed}", field="seed")
+    else:
+        check_training_seed(config.seed)
     first, end = shards if shards is not None else (0, config.num_shards)
     if not (0 <= first < end <= config.num_shards):
         raise InputError(f"shard range {first}:{end} is outside 0:{config.num_shards}", field="shards")

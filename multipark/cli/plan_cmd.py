@@ -1,0 +1,56 @@
+"""``multipark plan``: plan scenes with a learned planner (default: the shipped MultiPark checkpoint)."""
+
+from __future__ import annotations
+
+import sys
+
+from tqdm import tqdm
+
+from multipark.cli.args import positive_int
+from multipark.io.atomic import check_writable
+from multipark.io.errors import InputError
+
+METHODS = ("multipark",)
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("plan", help="plan scenes with MultiPark (the shipped checkpoint by default)",
+                       description="Rasterise each scene from its start pose, roll the model out (forward-first "
+                                   "and backward-first chains, several first-segment branches) and write plan "
+                                   "JSON v1 in world coordinates: the best path and the candidates, with the "
+                                   "planning time per scene (batch 1, one thread).")
+    p.add_argument("scenes", help="scene file (.json)")
+    p.add_argument("--out", required=True, help="plan file to write (.json)")
+    p.add_argument("--checkpoint", help="checkpoint or exported weights (default: the shipped checkpoint)")
+    p.add_argument("--method", default="multipark", choices=METHODS, help="planner (default: multipark)")
+    p.add_argument("--top-k", type=positive_int, default=2,
+                   help="first-segment branches per gear; 2·K candidates per scene (default: 2)")
+    p.add_argument("--threads", type=positive_int, default=1, help="torch threads (default: 1)")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    p.set_defaults(run=run)
+
+
+def run(args) -> int:
+    import torch
+
+    from multipark.io.plan_io import write_plans
+    from multipark.io.scene_io import read_scenes
+    from multipark.plan import PlanFile
+    from multipark.planner.learned import DEFAULT_CHECKPOINT, LearnedPlanner
+
+    check_writable(args.out)
+    scenes = read_scenes(args.scenes)
+    torch.set_num_threads(args.threads)
+    ckpt = args.checkpoint or DEFAULT_CHECKPOINT
+    try:
+        planner = LearnedPlanner(ckpt, top_k=args.top_k)
+    except FileNotFoundError:
+        raise InputError("no such checkpoint", file=str(ckpt)) from None
+    except (ValueError, RuntimeError, KeyError) as e:
+        raise InputError(f"not a usable MultiPark checkpoint: {' '.join(str(e).split())[:200]}",
+                         file=str(ckpt)) from None
+    plans = [planner.plan(s) for s in tqdm(scenes, desc="plan", unit="scene", disable=args.no_progress)]
+    write_plans(args.out, PlanFile(planner=args.method, plans=plans,
+                                   extra={"checkpoint": str(ckpt)}))
+    sys.stdout.write(f"planned {sum(p.ok for p in plans)}/{len(plans)} scenes; wrote {args.out}\n")
+    return 0

@@ -1,0 +1,84 @@
+"""CNN BEV encoder with supervised OCC and PSD heatmap heads.
+
+The encoder is a stack of stride-2 residual stages (``ModelConfig.encoder_channels``; three
+stages give features at 1/8 of the raster, 25 x 20 cells for the default 200 x 160 BEV).
+GroupNorm instead of BatchNorm keeps a sample's features independent of its batch (identical
+outputs in train/eval, under data-parallel training and for batch size 1 on board).
+
+Heatmap heads read the *deepest* features, the ones that become scene tokens: each cell
+predicts its ``stride x stride`` block of full-resolution logits (a 1x1 convolution to
+``stride²`` channels and a pixel shuffle). So the supervised OCC/PSD heatmaps force the very
+tokens the decoder attends to to encode free space and slot markings; when camera features
+after IPM replace the rasters, the same heads keep the perception explainable (paper
+§Unified BEV Representation).
+"""
+
+from __future__ import annotations
+
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from multipark.model.config import ModelConfig
+
+
+def _norm(channels: int) -> nn.GroupNorm:
+    return nn.GroupNorm(min(8, channels), channels)
+
+
+class ConvStage(nn.Module):
+    """Stride-2 residual stage: ``conv3x3/2 -> GN -> ReLU -> conv3x3 -> GN`` plus a strided 1x1 shortcut."""
+
+    def __init__(self, c_in: int, c_out: int) -> None:
+        super().__init__()
+        self.conv1 = nn.Conv2d(c_in, c_out, 3, stride=2, padding=1, bias=False)
+        self.norm1 = _norm(c_out)
+        self.conv2 = nn.Conv2d(c_out, c_out, 3, padding=1, bias=False)
+        self.norm2 = _norm(c_out)
+        self.shortcut = nn.Sequential(nn.Conv2d(c_in, c_out, 1, stride=2, bias=False), _norm(c_out))
+
+    def forward(self, x: Tensor) -> Tensor:
+        """``(B, C_in, H, W)`` -> ``(B, C_out, ceil(H/2), ceil(W/2))``."""
+        y = F.relu(self.norm1(self.conv1(x)))
+        y = self.norm2(self.conv2(y))
+        return F.relu(y + self.shortcut(x))
+
+
+class HeatmapHead(nn.Module):
+    """Full-resolution logits from strided features: conv3x3 -> ReLU -> conv1x1 to stride² -> pixel shuffle."""
+
+    def __init__(self, channels: int, stride: int) -> None:
+        super().__init__()
+        self.stride = stride
+        self.conv = nn.Conv2d(channels, channels, 3, padding=1)
+        self.out = nn.Conv2d(channels, stride * stride, 1)
+
+    def forward(self, feats: Tensor, height: int, width: int) -> Tensor:
+        """``(B, C, h, w)`` -> ``(B, height, width)`` logits."""
+        y = self.out(F.relu(self.conv(feats)))
+        return F.pixel_shuffle(y, self.stride)[:, 0, :height, :width]
+
+
+class BEVEncoder(nn.Module):
+    """BEV rasters -> strided features and OCC / PSD heatmap logits."""
+
+    def __init__(self, config: ModelConfig) -> None:
+        super().__init__()
+        chans = (config.in_channels,) + config.encoder_channels
+        self.stages = nn.ModuleList(ConvStage(a, b) for a, b in zip(chans[:-1], chans[1:]))
+        self.occ_head = HeatmapHead(chans[-1], config.stride)
+        self.psd_head = HeatmapHead(chans[-1], config.stride)
+
+    def forward(self, bev: Tensor) -> dict[str, Tensor]:
+        """Encode rasters.
+
+        Args:
+            bev: ``(B, C_in, H, W)`` rasters.
+
+        Returns:
+            ``features`` ``(B, C, h, w)``, ``occ_logits`` and ``psd_logits`` ``(B, H, W)``.
+        """
+        h, w = bev.shape[-2:]
+        x = bev
+        for stage in self.stages:
+            x = stage(x)
+        return {"features": x, "occ_logits": self.occ_head(x, h, w), "psd_logits": self.psd_head(x, h, w)}

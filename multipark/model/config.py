@@ -1,0 +1,91 @@
+"""The model's hyper-parameters (one dataclass, every field commented)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+
+
+@dataclass
+class ModelConfig:
+    """MultiPark network: BEV encoder, semi-anchor queries, segment decoder, chunk parameterisation.
+
+    The BEV fields must match the rasters the data engine writes (:class:`multipark.bev.BEVConfig`):
+    row ``i`` is at ``x = bev_x_max - (i + 0.5) * bev_resolution``, column ``j`` at
+    ``y = bev_y_max - (j + 0.5) * bev_resolution`` (ego frame of the planning start pose).
+    """
+
+    # --- BEV input
+    bev_height: int = 200  # H: raster rows (x from bev_x_max downward)
+    bev_width: int = 160  # W: raster columns (y from bev_y_max downward)
+    bev_resolution: float = 0.2  # metres per pixel
+    bev_x_max: float = 20.0  # ego-frame x of the raster's top edge [m]
+    bev_y_max: float = 16.0  # ego-frame y of the raster's left edge [m]
+    in_channels: int = 3  # input channels [occ, psd, target]
+    use_occ: bool = True  # False zeroes the OCC input channel (ablation "w/o OCC")
+    use_psd: bool = True  # False zeroes the PSD input channel (ablation "w/o PSD")
+    # --- BEV encoder
+    encoder_channels: tuple[int, ...] = (16, 32, 64)  # one stride-2 residual stage each: 3 stages -> tokens at 1/8
+    # --- transformer decoder
+    d_model: int = 64  # D: hidden size of tokens and queries
+    n_heads: int = 4  # attention heads per layer
+    n_dec_layers: int = 4  # N_dec: decoder layers
+    ffn_dim: int = 256  # hidden size of each layer's feed-forward block
+    dropout: float = 0.1  # dropout on the residual branches and inside the feed-forward blocks
+    attn_dropout: float = 0.0  # dropout on attention weights (costly on CPU: one mask per query-key pair)
+    pe_min_period: float = 1.0  # shortest wavelength of the sinusoidal position encodings [m]
+    pe_max_period: float = 200.0  # longest wavelength [m]
+    # --- semi-anchor queries (paper Eq. 4): N_q = n_lon * n_lat + 1 per gear
+    n_lon: int = 3  # longitudinal behaviours: short, middle, long
+    n_lat: int = 5  # lateral behaviours: sharp left, slight left, straight, slight right, sharp right
+    # --- path parameterisation (curvature chunks, paper Eq. 3)
+    n_segments: int = 8  # N_s: most gear segments per path
+    n_pieces: int = 16  # N_p: pieces per curvature chunk
+    ds_min: float = 0.02  # smallest piece length Δs [m] (segment of N_p * ds_min = 0.32 m)
+    ds_max: float = 1.25  # largest piece length Δs [m] (segment of N_p * ds_max = 20 m)
+    kappa_max: float = 0.25  # |κ| bound [1/m], the vehicle's 1 / R_min
+    # --- anchors for matching (uniform in gear x length x lateral behaviour)
+    anchor_length_min: float = 1.0  # segment length of the "short" anchors [m]
+    anchor_length_max: float = 9.0  # segment length of the "long" anchors [m]
+    anchor_turn_max: float = math.pi / 2  # steering-signed heading change of "sharp left/right" [rad]
+
+    def __post_init__(self) -> None:
+        self.encoder_channels = tuple(int(c) for c in self.encoder_channels)
+        if self.d_model % self.n_heads:
+            raise ValueError(f"d_model={self.d_model} is not a multiple of n_heads={self.n_heads}")
+        if self.d_model % 4:
+            raise ValueError(f"d_model={self.d_model} must be a multiple of 4 (sinusoidal encodings)")
+        if not 0.0 < self.ds_min < self.ds_max:
+            raise ValueError(f"need 0 < ds_min < ds_max, got {self.ds_min}, {self.ds_max}")
+        if self.kappa_max <= 0.0:
+            raise ValueError(f"kappa_max must be positive, got {self.kappa_max}")
+        if not self.encoder_channels:
+            raise ValueError("encoder_channels must name at least one stage")
+
+    @property
+    def n_queries(self) -> int:
+        """``N_q``: queries per gear, the padding query last."""
+        return self.n_lon * self.n_lat + 1
+
+    @property
+    def pad_index(self) -> int:
+        """Index of the padding query within a gear's ``N_q`` queries."""
+        return self.n_lon * self.n_lat
+
+    @property
+    def stride(self) -> int:
+        """Downsampling of the scene tokens relative to the BEV raster."""
+        return 2 ** len(self.encoder_channels)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["encoder_channels"] = list(self.encoder_channels)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "ModelConfig":
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ValueError(f"model config: unknown field(s) {', '.join(unknown)}")
+        return cls(**d)

@@ -1,0 +1,82 @@
+"""Scene encoder: BEV rasters and target pose -> scene tokens (keys/values of the decoder).
+
+Tokens are the encoder's strided feature cells projected to ``D`` plus one *target token*
+(an embedding of the target pose in the ego frame), layer-normalised. Their positional
+encodings (added to the keys only, DETR-style) are the fixed 2-D sinusoids of each cell
+centre expressed in the target slot frame; the target token's is the encoding of the
+target frame's origin. Channel switches ``use_occ`` / ``use_psd`` zero an input channel
+(the paper's perception ablations), for training and inference alike.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor, nn
+
+from multipark.model.bev_encoder import BEVEncoder
+from multipark.model.config import ModelConfig
+from multipark.model.pose_ops import points_to_frame
+from multipark.model.positional import PoseEmbedding, sine_embed_xy
+
+OCC, PSD, TARGET = 0, 1, 2  # input channel order
+
+
+class SceneEncoder(nn.Module):
+    """BEV encoder, token projection, target token and positional encodings."""
+
+    def __init__(self, config: ModelConfig) -> None:
+        super().__init__()
+        self.config = config
+        self.bev_encoder = BEVEncoder(config)
+        self.proj = nn.Conv2d(config.encoder_channels[-1], config.d_model, 1)
+        self.target_embed = PoseEmbedding(config.d_model, config.pe_min_period, config.pe_max_period)
+        self.target_type = nn.Parameter(torch.zeros(config.d_model))
+        self.norm = nn.LayerNorm(config.d_model)
+
+    def mask_channels(self, bev: Tensor) -> Tensor:
+        """Zero the OCC / PSD input channels switched off in the config."""
+        cfg = self.config
+        if cfg.use_occ and cfg.use_psd:
+            return bev
+        keep = torch.ones(bev.shape[1], device=bev.device, dtype=bev.dtype)
+        if not cfg.use_occ:
+            keep[OCC] = 0.0
+        if not cfg.use_psd:
+            keep[PSD] = 0.0
+        return bev * keep.view(1, -1, 1, 1)
+
+    def cell_centres(self, h: int, w: int, like: Tensor) -> Tensor:
+        """Ego-frame centres ``(h * w, 2)`` of the strided feature cells (row-major)."""
+        cfg = self.config
+        cell = cfg.bev_resolution * cfg.stride
+        i = torch.arange(h, device=like.device, dtype=like.dtype)
+        j = torch.arange(w, device=like.device, dtype=like.dtype)
+        x = cfg.bev_x_max - (i + 0.5) * cell
+        y = cfg.bev_y_max - (j + 0.5) * cell
+        return torch.stack(torch.meshgrid(x, y, indexing="ij"), dim=-1).reshape(-1, 2)
+
+    def forward(self, bev: Tensor, target_pose: Tensor) -> dict[str, Tensor]:
+        """Encode a scene.
+
+        Args:
+            bev: ``(B, 3, H, W)`` rasters [occ, psd, target].
+            target_pose: ``(B, 3)`` target rear-axle pose in the ego frame.
+
+        Returns:
+            ``memory`` ``(B, T, D)`` tokens (``T = h*w + 1``, the target token last),
+            ``memory_pos`` ``(B, T, D)`` key position encodings, ``target_pose`` ``(B, 3)``,
+            ``occ_logits`` / ``psd_logits`` ``(B, H, W)``.
+        """
+        cfg = self.config
+        enc = self.bev_encoder(self.mask_channels(bev))
+        feats = self.proj(enc["features"])  # (B, D, h, w)
+        b, d, h, w = feats.shape
+        cells = feats.flatten(2).transpose(1, 2)  # (B, h*w, D)
+        target_tok = self.target_embed(target_pose) + self.target_type  # (B, D)
+        memory = self.norm(torch.cat([cells, target_tok.unsqueeze(1)], dim=1))
+        centres = self.cell_centres(h, w, feats)  # (h*w, 2)
+        centres_t = points_to_frame(target_pose[:, None, :], centres[None])  # (B, h*w, 2)
+        origin = torch.zeros_like(centres_t[:, :1])
+        pos = sine_embed_xy(torch.cat([centres_t, origin], dim=1), d, cfg.pe_min_period, cfg.pe_max_period)
+        return {"memory": memory, "memory_pos": pos, "target_pose": target_pose,
+                "occ_logits": enc["occ_logits"], "psd_logits": enc["psd_logits"]}

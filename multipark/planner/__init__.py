@@ -1,0 +1,1 @@
+"""Planners that turn scenes into plans: the learned MultiPark planner (and, in :mod:`multipark.expert`, the expert)."""

@@ -1,0 +1,39 @@
+"""Where a training run's data comes from: dataset directories and the recipes that build them."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+
+
+@dataclass
+class DataSpec:
+    """Training and validation data of a run (paths are relative to the working directory).
+
+    ``multipark train`` builds a missing or incomplete dataset directory from its recipe first
+    (resumable), so one command goes from nothing to a checkpoint.
+    """
+
+    train_dir: str = "runs/data/train"  # training dataset directory
+    train_dataset: str = "dataset_default"  # dataset YAML (a bare name refers to multipark/configs/)
+    val_dir: str = "runs/data/val"  # validation dataset directory
+    val_scenes: int = 120  # validation scenes (mixed, seed multipark.dataset.splits.VAL_SEED)
+    workers: int = 2  # expert processes when a dataset has to be built
+    max_points: int = 512  # obstacle outline points per sample for the EC-ESDF loss
+    kinds: tuple[str, ...] = ("full", "shift", "along")  # sample kinds used for training
+
+    def __post_init__(self) -> None:
+        self.kinds = tuple(self.kinds)
+        if self.val_scenes < 0 or self.workers < 1 or self.max_points < 1:
+            raise ValueError("data: val_scenes must be >= 0, workers and max_points >= 1")
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["kinds"] = list(self.kinds)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "DataSpec":
+        unknown = sorted(set(d) - {f.name for f in fields(cls)})
+        if unknown:
+            raise ValueError(f"data: unknown field(s) {', '.join(unknown)}")
+        return cls(**d)

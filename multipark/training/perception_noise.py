@@ -1,0 +1,129 @@
+"""Training-time perception noise on BEV input rasters (switchable, applied to whole batches).
+
+Real perception misses obstacles, misplaces them and detects slots a little off. The three
+corruptions below act on the *input* channels only (``batch["bev"]``); the heatmap targets
+(``occ_gt``, ``psd_gt``), the target pose and the GT path stay clean, so the model learns to
+plan through perception errors without learning them:
+
+- **dropped obstacles**: with probability ``drop_prob`` per sample, each connected blob of the
+  OCC channel (8-connected, ``scipy.ndimage.label``) is erased with probability ``drop_blob_prob``;
+- **shifted obstacles**: with probability ``shift_prob`` the OCC channel of a sample moves by a
+  random whole-pixel offset of at most ``shift_max_px`` per axis (zero fill);
+- **slot jitter**: with probability ``slot_jitter_prob`` the PSD and target channels move
+  together by at most ``slot_jitter_max_px``.
+
+Randomness comes from torch's global generator (or the one passed), whose state the
+training checkpoints save, so resumed runs draw the same noise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from scipy import ndimage
+from torch import Tensor
+
+OCC, PSD, TARGET = 0, 1, 2
+
+
+@dataclass
+class NoiseConfig:
+    """Perception-noise augmentation settings."""
+
+    enabled: bool = True  # master switch
+    drop_prob: float = 0.3  # probability that a sample loses obstacle blobs
+    drop_blob_prob: float = 0.3  # in such a sample, probability that each blob is erased
+    shift_prob: float = 0.3  # probability that a sample's OCC channel is translated
+    shift_max_px: int = 2  # largest OCC translation per axis [pixels]
+    slot_jitter_prob: float = 0.3  # probability that a sample's PSD + target channels are translated
+    slot_jitter_max_px: int = 1  # largest slot translation per axis [pixels]
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "NoiseConfig":
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ValueError(f"noise config: unknown field(s) {', '.join(unknown)}")
+        return cls(**d)
+
+
+def connected_blobs(mask: Tensor) -> Tensor:
+    """Label the 8-connected blobs of each sample.
+
+    Args:
+        mask: ``(B, H, W)`` bool (any device).
+
+    Returns:
+        ``(B, H, W)`` int64 labels on ``mask``'s device: 0 off the mask, blobs numbered from 1
+        within each sample.
+    """
+    m = mask.detach().cpu().numpy()
+    out = np.zeros(m.shape, dtype=np.int64)
+    for k in range(m.shape[0]):
+        out[k] = ndimage.label(m[k], structure=np.ones((3, 3), dtype=bool))[0]
+    return torch.from_numpy(out).to(mask.device)
+
+
+def shift(x: Tensor, di: Tensor, dj: Tensor) -> Tensor:
+    """Translate each sample's rasters by whole pixels with zero fill.
+
+    Args:
+        x: ``(B, C, H, W)``.
+        di, dj: ``(B,)`` int row / column offsets (positive: down / right).
+    """
+    b, c, h, w = x.shape
+    pad = int(max(di.abs().max().item(), dj.abs().max().item(), 0))
+    if pad == 0:
+        return x
+    xp = F.pad(x, (pad, pad, pad, pad))
+    out = torch.empty_like(x)
+    for k in range(b):
+        i0, j0 = pad - int(di[k]), pad - int(dj[k])
+        out[k] = xp[k, :, i0:i0 + h, j0:j0 + w]
+    return out
+
+
+class PerceptionNoise:
+    """Batch augmentation: ``batch -> batch`` with a corrupted ``bev`` (see the module docstring)."""
+
+    def __init__(self, config: NoiseConfig) -> None:
+        self.cfg = config
+
+    def __call__(self, batch: dict[str, Tensor], generator: torch.Generator | None = None) -> dict[str, Tensor]:
+        cfg = self.cfg
+        if not cfg.enabled:
+            return batch
+        bev = batch["bev"].clone()
+        b, _, h, w = bev.shape
+        dev = bev.device
+
+        def rand(*shape):
+            return torch.rand(*shape, generator=generator).to(dev)
+
+        def offsets(p, m):
+            on = rand(b) < p
+            d = torch.randint(-m, m + 1, (2, b), generator=generator).to(dev)
+            return d * on.long()
+
+        if cfg.drop_prob > 0.0 and cfg.drop_blob_prob > 0.0:
+            occ = bev[:, OCC] > 0.5
+            labels = connected_blobs(occ)  # (B, H, W)
+            u = rand(b, int(labels.max()) + 1)  # one draw per label
+            drop_blob = u.gather(1, labels.flatten(1)).view(b, h, w) < cfg.drop_blob_prob
+            drop = drop_blob & occ & (rand(b) < cfg.drop_prob).view(b, 1, 1)
+            bev[:, OCC] = bev[:, OCC].masked_fill(drop, 0.0)
+        if cfg.shift_prob > 0.0 and cfg.shift_max_px > 0:
+            d = offsets(cfg.shift_prob, cfg.shift_max_px)
+            bev[:, OCC:OCC + 1] = shift(bev[:, OCC:OCC + 1], d[0], d[1])
+        if cfg.slot_jitter_prob > 0.0 and cfg.slot_jitter_max_px > 0:
+            d = offsets(cfg.slot_jitter_prob, cfg.slot_jitter_max_px)
+            bev[:, PSD:TARGET + 1] = shift(bev[:, PSD:TARGET + 1], d[0], d[1])
+        out = dict(batch)
+        out["bev"] = bev
+        return out

@@ -1,0 +1,48 @@
+"""One optimisation step, shared by single-process and data-parallel training."""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from multipark.model.anchors import AnchorSet
+from multipark.model.criterion import MultiParkCriterion
+from multipark.model.targets import build_targets
+
+
+def compute_losses(model: nn.Module, criterion: MultiParkCriterion, anchors: AnchorSet, batch: dict,
+                   stage: int, jitter: bool = False) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    """Forward pass and losses of a batch.
+
+    ``jitter`` adds the criterion's stop jitter to the pad-slot starts (training, not validation).
+
+    The stage-2 rollouts branch on ``loss.rollout_top_k`` first-segment queries per gear, the
+    GT winner always among them (so the "winner" outcome modality exists).
+
+    Args:
+        model: :class:`MultiPark` or its DistributedDataParallel wrapper.
+
+    Returns:
+        ``(total, terms)``: the weighted total and the unweighted terms.
+    """
+    cfg = criterion.cfg
+    targets = build_targets(batch, anchors, (cfg.stop_jitter_pos, cfg.stop_jitter_yaw) if jitter else (0.0, 0.0))
+    top_k = min(cfg.rollout_top_k, anchors.pad_index) if criterion.use_outcome(stage) else 0
+    outputs = model(batch["bev"], batch["target_pose"], targets.starts, rollout_top_k=top_k,
+                    rollout_include=targets.first_include if top_k else None)
+    losses = criterion(outputs, batch, targets, stage)
+    return criterion.total(losses, stage), losses
+
+
+def train_step(model: nn.Module, criterion: MultiParkCriterion, anchors: AnchorSet, optimizer: torch.optim.Optimizer,
+               batch: dict, stage: int, grad_clip: float = 0.0) -> dict[str, float]:
+    """Forward, backward, clip, optimizer step. Returns the loss terms and ``loss`` (the total) as floats."""
+    total, losses = compute_losses(model, criterion, anchors, batch, stage, jitter=True)
+    optimizer.zero_grad(set_to_none=True)
+    total.backward()
+    out = {k: float(v.detach()) for k, v in losses.items()}
+    if grad_clip > 0.0:
+        out["grad_norm"] = float(torch.nn.utils.clip_grad_norm_(model.parameters(), grad_clip))
+    optimizer.step()
+    out["loss"] = float(total.detach())
+    return out

@@ -1,0 +1,51 @@
+"""End to end on a tiny config: dataset → train both stages → export → plan → evaluate."""
+
+import json
+
+import yaml
+
+from multipark.cli.main import main
+
+TINY_DATASET = {"dataset": {"scenes": 4, "seed": 5, "shard_size": 2, "difficulty_mix": {"normal": 1.0},
+                            "type_mix": {"perpendicular": 1.0}, "expert_time_limit": 3.0}}
+
+
+def test_train_then_plan_then_evaluate(tmp_path, capsys):
+    (tmp_path / "ds.yaml").write_text(yaml.safe_dump(TINY_DATASET))
+    cfg = {
+        "data": {"train_dir": str(tmp_path / "train"), "train_dataset": str(tmp_path / "ds.yaml"),
+                 "val_dir": str(tmp_path / "val"), "val_scenes": 2, "workers": 1, "max_points": 64},
+        "model": {"encoder_channels": [4, 8, 8], "d_model": 16, "n_heads": 2, "n_dec_layers": 1, "ffn_dim": 32},
+        "batch_size": 2, "stage1_steps": 3, "stage2_steps": 2, "warmup_steps": 1, "val_every": 0,
+        "val_max_samples": 2, "ckpt_every": 2, "log_every": 1, "progress": False, "num_threads": 1,
+        "loss": {"rollout_top_k": 1},
+    }
+    (tmp_path / "train.yaml").write_text(yaml.safe_dump(cfg))
+    weights = tmp_path / "w.pt"
+    code = main(["train", "--config", str(tmp_path / "train.yaml"), "--out", str(tmp_path / "run"),
+                 "--export", str(weights)])
+    assert code == 0
+    assert (tmp_path / "run" / "final.pt").exists() and weights.exists()
+    assert weights.stat().st_size < (tmp_path / "run" / "final.pt").stat().st_size  # no optimizer state
+
+    scenes = tmp_path / "scenes.json"
+    assert main(["scenes", "--difficulty", "normal", "--count", "2", "--seed", "9", "--out", str(scenes)]) == 0
+    plans = tmp_path / "plans.json"
+    assert main(["plan", str(scenes), "--checkpoint", str(weights), "--out", str(plans), "--no-progress"]) == 0
+    pf = json.loads(plans.read_text())
+    assert pf["planner"] == "multipark" and len(pf["plans"]) == 2
+    for p in pf["plans"]:
+        if p["ok"]:
+            start = json.loads(scenes.read_text())["scenes"][[s["scene_id"] for s in pf["plans"]].index(
+                p["scene_id"])]["start"]
+            assert p["path"]["segments"][0]["poses"][0] == start  # world frame, from the start
+    assert main(["evaluate", str(scenes), str(plans), "--no-progress"]) == 0
+    capsys.readouterr()
+
+
+def test_plan_refuses_missing_checkpoint(tmp_path, capsys):
+    scenes = tmp_path / "scenes.json"
+    assert main(["scenes", "--difficulty", "normal", "--count", "1", "--out", str(scenes)]) == 0
+    code = main(["plan", str(scenes), "--checkpoint", str(tmp_path / "nope.pt"), "--out", str(tmp_path / "p.json")])
+    err = capsys.readouterr().err
+    assert code == 2 and "nope.pt" in err and len(err.strip().splitlines()) == 1

@@ -1,0 +1,79 @@
+"""Perception noise on input rasters, and collation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from scipy import ndimage
+
+from multipark.training import NoiseConfig, PerceptionNoise, collate
+from multipark.training.perception_noise import connected_blobs, shift
+from tests.test_model_batches import synthetic_batch, tiny_config
+
+
+def _blob_batch():
+    occ = torch.zeros(2, 20, 20)
+    occ[:, 2:5, 2:6] = 1.0  # blob 1
+    occ[:, 10:12, 3:15] = 1.0  # blob 2
+    occ[:, 15:18, 15:18] = 1.0  # blob 3
+    psd = torch.zeros(2, 20, 20)
+    psd[:, 8, 8] = 1.0
+    tgt = torch.zeros(2, 20, 20)
+    tgt[:, 9, 9] = 1.0
+    bev = torch.stack([occ, psd, tgt], dim=1)
+    return {"bev": bev, "occ_gt": occ.clone(), "psd_gt": psd.clone()}
+
+
+def test_disabled_noise_is_the_identity():
+    b = _blob_batch()
+    assert PerceptionNoise(NoiseConfig(enabled=False))(b) is b
+
+
+def test_dropping_erases_whole_blobs_and_leaves_targets_clean():
+    b = _blob_batch()
+    noise = PerceptionNoise(NoiseConfig(drop_prob=1.0, drop_blob_prob=0.5, shift_prob=0.0, slot_jitter_prob=0.0))
+    labels = connected_blobs(b["bev"][:, 0] > 0.5)
+    assert labels.max() == 3
+    changed = False
+    for seed in range(10):
+        out = noise(b, torch.Generator().manual_seed(seed))
+        occ = out["bev"][:, 0]
+        for k in range(2):
+            for lab in (1, 2, 3):
+                vals = occ[k][labels[k] == lab]
+                assert torch.all(vals == vals[0])  # a blob is kept or erased as a whole
+        changed |= not torch.equal(occ, b["bev"][:, 0])
+        assert torch.equal(out["occ_gt"], b["occ_gt"]) and torch.equal(out["bev"][:, 1:], b["bev"][:, 1:])
+    assert changed
+
+
+def test_shift_and_slot_jitter_translate_whole_channels():
+    b = _blob_batch()
+    noise = PerceptionNoise(NoiseConfig(drop_prob=0.0, shift_prob=1.0, shift_max_px=2, slot_jitter_prob=1.0,
+                                        slot_jitter_max_px=1))
+    out = noise(b, torch.Generator().manual_seed(1))
+    for k in range(2):
+        occ0 = b["bev"][k, 0].numpy()
+        occ = out["bev"][k, 0].numpy()
+        assert occ.sum() == occ0.sum()  # nothing falls off the raster for these blobs
+        c0, c1 = ndimage.center_of_mass(occ0), ndimage.center_of_mass(occ)
+        assert max(abs(c1[0] - c0[0]), abs(c1[1] - c0[1])) <= 2
+        (pi, pj), (ti, tj) = np.argwhere(out["bev"][k, 1].numpy())[0], np.argwhere(out["bev"][k, 2].numpy())[0]
+        assert (ti - pi, tj - pj) == (1, 1)  # psd and target move together
+        assert abs(pi - 8) <= 1 and abs(pj - 8) <= 1
+
+
+def test_shift_zero_fills():
+    x = torch.ones(1, 1, 4, 4)
+    y = shift(x, torch.tensor([1]), torch.tensor([-2]))
+    assert y[0, 0, 0].sum() == 0 and y[0, 0, :, 2:].sum() == 0 and y.sum() == 6
+
+
+def test_collate_stacks_and_checks_keys():
+    b = synthetic_batch(tiny_config(), 2)
+    assert b["bev"].shape[0] == 2
+    sample = {k: v[0] for k, v in b.items()}
+    del sample["gt_ds"]
+    with pytest.raises(KeyError, match="gt_ds"):
+        collate([sample])
