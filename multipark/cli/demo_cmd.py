@@ -1,6 +1,8 @@
 """``multipark demo``: the embedded default, end to end.
 
-Generates a few scenes of every difficulty and slot type and draws them.
+Generates scenes of every difficulty and slot type, plans them with the expert and with the
+shipped MultiPark checkpoint, scores both with the paper's metrics and draws the plans with
+their multimodal candidates.
 """
 
 from __future__ import annotations
@@ -11,15 +13,23 @@ import sys
 
 def add_parser(sub) -> None:
     p = sub.add_parser("demo", help="run the embedded default end to end",
-                       description="Generate scenes of every difficulty and slot type and draw them to PNGs.")
+                       description="Generate 9 scenes (3 difficulties x 3 slot types), plan them with the expert "
+                                   "and with the shipped MultiPark checkpoint, print the metrics of both and draw "
+                                   "the plans (selected path thick, candidates thin) to PNGs.")
     p.add_argument("--out", default="multipark-demo", help="output folder (default: ./multipark-demo)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
     p.set_defaults(run=run)
 
 
 def run(args) -> int:
+    from multipark.cli.expert_cmd import plan_all
     from multipark.io.errors import InputError
+    from multipark.io.plan_io import write_plans
     from multipark.io.scene_io import write_scenes
+    from multipark.metrics.evaluate import evaluate
+    from multipark.metrics.report import format_table
+    from multipark.plan import PlanFile
+    from multipark.planner.learned import DEFAULT_CHECKPOINT, LearnedPlanner
     from multipark.scenes.generator import generate_scenes
     from multipark.viz.scene_plot import save_scene_grid_png
 
@@ -27,14 +37,20 @@ def run(args) -> int:
         os.makedirs(args.out, exist_ok=True)
     except OSError as e:
         raise InputError(f"cannot create the output folder: {e.strerror}", file=args.out) from None
-    all_scenes = []
-    for difficulty in ("normal", "complex", "extreme"):
-        scenes = [generate_scenes(difficulty, t, 1, args.seed)[0] for t in ("perpendicular", "parallel", "angled")]
-        out = os.path.join(args.out, f"scenes-{difficulty}.png")
-        save_scene_grid_png(out, scenes)
-        sys.stdout.write(f"wrote {out}\n")
-        all_scenes += scenes
-    path = os.path.join(args.out, "scenes.json")
-    write_scenes(path, all_scenes)
-    sys.stdout.write(f"wrote {path} ({len(all_scenes)} scenes)\n")
+    scenes = [generate_scenes(d, t, 1, args.seed)[0] for d in ("normal", "complex", "extreme")
+              for t in ("perpendicular", "parallel", "angled")]
+    write_scenes(os.path.join(args.out, "scenes.json"), scenes)
+    planners = [("expert", plan_all(scenes, time_limit=5.0, workers=1, progress=True))]
+    if DEFAULT_CHECKPOINT.exists():
+        learned = LearnedPlanner(DEFAULT_CHECKPOINT, top_k=2)
+        planners.append(("multipark", [learned.plan(s) for s in scenes]))
+    else:
+        sys.stdout.write(f"no shipped checkpoint at {DEFAULT_CHECKPOINT}; showing the expert only\n")
+    for name, plans in planners:
+        pf = PlanFile(planner=name, plans=plans)
+        write_plans(os.path.join(args.out, f"plans-{name}.json"), pf)
+        sys.stdout.write(format_table(evaluate(scenes, pf, progress=False)) + "\n")
+        png = os.path.join(args.out, f"plans-{name}.png")
+        save_scene_grid_png(png, scenes, plans, titles=[f"{name}: {s.id}" for s in scenes])
+        sys.stdout.write(f"wrote {png}\n")
     return 0

@@ -30,7 +30,7 @@ def _draw_path(ax, path: Path, *, lw: float, alpha: float, zorder: int) -> None:
         ax.plot(p[:, 0], p[:, 1], color=_GEAR_COLOR.get(seg.gear, "k"), lw=lw, alpha=alpha, zorder=zorder,
                 solid_capstyle="round")
     for seg in path.segments[1:]:  # gear shift points
-        ax.plot(seg.poses[0][0], seg.poses[0][1], "o", ms=3 * lw, color="k", alpha=alpha, zorder=zorder + 1)
+        ax.plot(seg.poses[0][0], seg.poses[0][1], "o", ms=1.6 * lw, color="k", alpha=alpha, zorder=zorder + 1)
 
 
 def draw_scene(ax, scene: Scene, plan: Plan | None = None, *, title: str | None = None,
