@@ -2,7 +2,7 @@
 # Build it alone with:  multipark dataset --config multipark/configs/dataset_default.yaml --out runs/data/train --workers 2
 # (multipark train --config multipark_cpu builds it when missing). Every field: multipark/dataset/config.py.
 dataset:
-  scenes: 2400
+  scenes: 5000
   seed: 0
   difficulty_mix: {normal: 0.35, complex: 0.35, extreme: 0.30}
   type_mix: {perpendicular: 0.4, parallel: 0.3, angled: 0.3}

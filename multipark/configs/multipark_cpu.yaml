@@ -1,10 +1,17 @@
-# MultiPark, default CPU configuration.
-# Sized for both stages in about 75-90 min on 2 CPU cores with ~10-20k samples of the default
-# 200 x 160 BEV at 0.2 m (measured on one core: ~0.55 s per stage-1 step, ~1.3-2.5 s per
-# stage-2 step at batch 16): 5000 x 16 = 80k samples of teacher forcing (5-8 epochs), then
-# 800 steps of argmax finetuning with 3 first-segment branches per gear.
-# Every field is documented in multipark/training/config.py, multipark/model/config.py,
-# multipark/model/loss_config.py and multipark/training/perception_noise.py.
+# MultiPark, default CPU configuration: the one the shipped checkpoint is trained with.
+#   multipark train --config multipark_cpu --out runs/multipark --export multipark/assets/multipark_default.pt
+# builds the default dataset (multipark/configs/dataset_default.yaml) and the validation set when
+# missing, then trains both stages on 2 CPU threads: 3500 steps of teacher forcing at batch 16,
+# then 500 steps of argmax finetuning with 3 first-segment branches per gear.
+# Every field is documented in multipark/training/config.py, multipark/training/data_spec.py,
+# multipark/model/config.py, multipark/model/loss_config.py and multipark/training/perception_noise.py.
+data:
+  train_dir: runs/data/train
+  train_dataset: dataset_default
+  val_dir: runs/data/val
+  val_scenes: 120
+  workers: 2
+  max_points: 512
 model:
   bev_height: 200
   bev_width: 160
@@ -69,8 +76,8 @@ device: cpu
 num_threads: 2
 batch_size: 16
 num_workers: 0
-stage1_steps: 5000
-stage2_steps: 800          # 0: ablation "w/o argmax finetuning"
+stage1_steps: 3500
+stage2_steps: 500          # 0: ablation "w/o argmax finetuning"
 lr: 0.0005
 stage2_lr: 0.0001
 min_lr_ratio: 0.05
@@ -79,7 +86,7 @@ weight_decay: 0.01
 betas: [0.9, 0.999]
 grad_clip: 1.0
 log_every: 20
-val_every: 1000
+val_every: 500
 val_max_samples: 256
 val_batch_size: 32
 val_top_k: 1

@@ -1,0 +1,164 @@
+"""Benchmark of the expert planner, per difficulty × slot type, on one core.
+
+For each cell, ``--n`` scenes are generated (``generate_scenes(difficulty, slot_type, n, seed)``)
+and planned with :class:`multipark.expert.ExpertPlanner`; the DLP scenes are planned too when
+their file is there. Reported per cell: success within the budget (the metrics' success —
+cover rate > 0.9, no collision, a valid path — and a plan time within ``--time-limit``),
+median and p95 planning time, mean gear shifts and path length of successful plans, mean
+distinct solutions per scene (selected path + candidates), and the share of emitted
+candidate paths that pass the same checks. Prints a Markdown table with machine information.
+
+    python benchmarks/bench_expert.py --n 10 --time-limit 5 --seed 0
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")  # one core, before numpy loads
+
+import argparse  # noqa: E402
+import platform  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from multipark.collision import ExactCollisionChecker  # noqa: E402
+from multipark.expert import ExpertPlanner  # noqa: E402
+from multipark.io import read_scenes  # noqa: E402
+from multipark.metrics import cover_rate, path_problems, score_plan  # noqa: E402
+from multipark.scenes.model import Scene  # noqa: E402
+
+DIFFICULTIES = ("normal", "complex", "extreme")
+SLOT_TYPES = ("perpendicular", "parallel", "angled")
+DLP_DEFAULT = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "data", "dlp_dev.json")
+
+
+def _cpu_name() -> str:
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown CPU"
+
+
+def _candidate_ok(scene: Scene, path, exact: ExactCollisionChecker) -> bool:
+    return (not path_problems(path, scene) and not exact.path_collides(path, 0.1).any()
+            and cover_rate(scene, path.final_pose()) > 0.9)
+
+
+def run_cell(name: str, scenes: list[Scene], planner: ExpertPlanner, verbose: bool) -> dict:
+    """Plan and score every scene of one cell."""
+    times, ok, shifts, lengths, sols = [], [], [], [], []
+    cand_total = cand_good = 0
+    failures = []
+    for scene in scenes:
+        plan = planner.plan(scene)
+        m = score_plan(scene, plan)
+        t = plan.time_ms / 1e3
+        times.append(t)
+        good = bool(m["success"]) and t <= planner.config.time_limit
+        ok.append(good)
+        if good:
+            shifts.append(m["gear_shifts"])
+            lengths.append(m["path_length"])
+        else:
+            failures.append(f"{scene.id}: {plan.error or '; '.join(m.get('problems') or []) or 'not a success'}")
+        sols.append((1 + len(plan.candidates)) if plan.ok else 0)
+        if plan.candidates:
+            exact = ExactCollisionChecker(scene)
+            cand_total += len(plan.candidates)
+            cand_good += sum(_candidate_ok(scene, c.path, exact) for c in plan.candidates)
+        if verbose:
+            print(f"  {scene.id}: {'ok' if good else 'FAIL'} {t:.3f} s {sols[-1]} paths", file=sys.stderr,
+                  flush=True)
+    return {
+        "cell": name, "scenes": len(scenes), "success": float(np.mean(ok)) if ok else float("nan"),
+        "median_s": float(np.median(times)) if times else float("nan"),
+        "p95_s": float(np.percentile(times, 95)) if times else float("nan"),
+        "shifts": float(np.mean(shifts)) if shifts else float("nan"),
+        "length": float(np.mean(lengths)) if lengths else float("nan"),
+        "solutions": float(np.mean(sols)) if sols else float("nan"),
+        "candidates_valid": (cand_good / cand_total) if cand_total else float("nan"),
+        "failures": failures,
+    }
+
+
+def _f(value: float, fmt: str, scale: float = 1.0, unit: str = "") -> str:
+    """``value`` formatted, or a dash when there is none (NaN)."""
+    return "–" if not np.isfinite(value) else f"{scale * value:{fmt}}{unit}"
+
+
+def format_rows(rows: list[dict]) -> str:
+    head = ("| cell | scenes | success | median [s] | p95 [s] | gear shifts | length [m] | solutions "
+            "| candidates valid |")
+    lines = [head, "|" + "---|" * 9]
+    for r in rows:
+        lines.append(f"| {r['cell']} | {r['scenes']} | {_f(r['success'], '.1f', 100, ' %')} | "
+                     f"{_f(r['median_s'], '.3f')} | {_f(r['p95_s'], '.3f')} | {_f(r['shifts'], '.2f')} | "
+                     f"{_f(r['length'], '.1f')} | {_f(r['solutions'], '.2f')} | "
+                     f"{_f(r['candidates_valid'], '.1f', 100, ' %')} |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--n", type=int, default=10, help="scenes per difficulty × slot type (default 10)")
+    ap.add_argument("--time-limit", type=float, default=5.0, help="planning budget per scene [s] (default 5)")
+    ap.add_argument("--seed", type=int, default=0, help="scene generator seed (default 0)")
+    ap.add_argument("--difficulties", default=",".join(DIFFICULTIES), help="comma-separated difficulties")
+    ap.add_argument("--types", default=",".join(SLOT_TYPES), help="comma-separated slot types")
+    ap.add_argument("--dlp", default=DLP_DEFAULT, help="DLP scene file (skipped when absent; '' to skip)")
+    ap.add_argument("--dlp-n", type=int, default=0, help="plan only the first N DLP scenes (0: all)")
+    ap.add_argument("--out", default="", help="also write the Markdown report to this file")
+    ap.add_argument("--verbose", action="store_true", help="one line per scene on stderr")
+    args = ap.parse_args(argv)
+    if args.n <= 0 or args.time_limit <= 0:
+        ap.error("--n and --time-limit must be positive")
+
+    from multipark.scenes.generator import generate_scenes
+
+    planner = ExpertPlanner(time_limit=args.time_limit)
+    rows = []
+    t0 = time.perf_counter()
+    for d in [x for x in args.difficulties.split(",") if x]:
+        for t in [x for x in args.types.split(",") if x]:
+            scenes = generate_scenes(d, t, args.n, args.seed)
+            rows.append(run_cell(f"{d} / {t}", scenes, planner, args.verbose))
+            print(format_rows(rows[-1:]).splitlines()[-1], file=sys.stderr, flush=True)
+    if args.dlp and os.path.exists(args.dlp):
+        scenes = read_scenes(args.dlp)
+        if args.dlp_n > 0:
+            scenes = scenes[: args.dlp_n]
+        rows.append(run_cell("real / DLP", scenes, planner, args.verbose))
+    wall = time.perf_counter() - t0
+    command = " ".join([os.path.relpath(sys.argv[0])] + (argv if argv is not None else sys.argv[1:]))
+    report = [
+        "# Expert planner benchmark", "",
+        f"- command: `python {command}`",
+        f"- scenes: `generate_scenes(difficulty, slot_type, {args.n}, seed={args.seed})` per cell"
+        + (f"; DLP: `{os.path.normpath(args.dlp)}`" if args.dlp and os.path.exists(args.dlp) else ""),
+        f"- budget: {args.time_limit:g} s per scene, one process, BLAS threads 1",
+        f"- machine: {_cpu_name()}, {os.cpu_count()} logical CPUs, Python {platform.python_version()}, "
+        f"numpy {np.__version__}, {platform.system()} {platform.release()}",
+        f"- wall time: {wall:.0f} s", "",
+        format_rows(rows), "",
+    ]
+    fails = [f for r in rows for f in r["failures"]]
+    if fails:
+        report += ["Failures:", ""] + [f"- {f}" for f in fails] + [""]
+    text = "\n".join(report)
+    print(text)
+    if args.out:
+        with open(args.out, "w", encoding="utf-8") as f:
+            f.write(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

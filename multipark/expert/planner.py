@@ -1,0 +1,249 @@
+"""The privileged expert planner: several distinct, checked parking paths per scene.
+
+``ExpertPlanner.plan(scene)`` first solves the scene's own target pose with the reference
+(first) cost profile — falling back to planning at ``R_min`` itself and to the goal variants
+when that finds nothing — and then, within a time share proportional to that first solve,
+plans further combinations: the target leaving the start in the other gear (forward-first
+vs backward-first), the goal variants and the other cost profiles. Every path is smoothed
+and must pass the exact collision check and the kinematic validity checks before it is kept;
+kept paths differ pairwise by at least ``min_distance`` (:mod:`~multipark.expert.diversity`).
+The selected path is the cheapest, under the reference profile, of those that end at the
+scene's target pose (any kept path when none does); the others are the plan's candidates,
+best first, scored ``best cost / cost``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from shapely.errors import ShapelyError
+
+from multipark.collision.exact import ExactCollisionChecker
+from multipark.collision.grid import GridCollisionChecker
+from multipark.expert.costs import DEFAULT_PROFILES, CostProfile
+from multipark.expert.diversity import is_distinct
+from multipark.expert.goals import GoalVariant, goal_variants
+from multipark.expert.hybrid_astar import HybridAStar, SearchConfig, SearchResult
+from multipark.expert.refine import PathRefiner
+from multipark.expert.smoothing import SmoothingConfig
+from multipark.io.errors import InputError
+from multipark.plan import Candidate, Path, Plan
+from multipark.scenes.model import Scene
+
+
+@dataclass(frozen=True)
+class ExpertConfig:
+    """Everything the expert planner can be told."""
+
+    time_limit: float = 5.0  # wall-clock budget of one plan() call [s]
+    profiles: tuple[CostProfile, ...] = DEFAULT_PROFILES  # the first one is the reference
+    search: SearchConfig = SearchConfig()
+    smoothing: SmoothingConfig = SmoothingConfig()
+    smooth: bool = True  # smooth the gear segments (raw arcs otherwise)
+    goal_shift: float = 0.3  # forward/backward goal variants along the parked heading [m]
+    head_in: bool = True  # nose-in goal variant for perpendicular slots
+    max_solutions: int = 6  # most kept paths (selected + candidates)
+    min_distance: float = 0.3  # least mean pose distance between kept paths [m]
+    extra_time_factor: float = 1.0  # further solutions may take this multiple of the first solve's time ...
+    extra_time_min: float = 0.2  # ... but at least this long [s] ...
+    extra_time_max: float = 1.0  # ... and at most this long [s] (always within time_limit)
+    extra_job_min: float = 0.05  # one further search gets half the time left for them, at least this [s]
+    reserve: float = 0.05  # time kept back for the last path's checks [s]
+
+
+@dataclass
+class _Solution:
+    goal: GoalVariant
+    profile: CostProfile
+    path: Path
+    cost: float  # under the reference profile
+    result: SearchResult
+    smoothed: int
+
+
+@dataclass
+class _Run:
+    """Book-keeping of one plan() call."""
+
+    t0: float
+    searches: int = 0
+    expansions: int = 0
+    log: list[dict] = field(default_factory=list)  # one entry per search
+
+
+class ExpertPlanner:
+    """Hybrid A* expert with smoothing, goal variants and cost profiles (module docstring)."""
+
+    name = "expert"
+
+    def __init__(self, time_limit: float | None = None, profiles: tuple[CostProfile, ...] | None = None,
+                 config: ExpertConfig | None = None):
+        """
+        Args:
+            time_limit: budget of one ``plan`` call [s]; overrides ``config.time_limit`` (5 s).
+            profiles: cost profiles, the reference first; override ``config.profiles``.
+            config: all other settings.
+        """
+        config = config if config is not None else ExpertConfig()
+        if time_limit is not None:
+            config = dataclasses.replace(config, time_limit=float(time_limit))
+        if profiles is not None:
+            if not profiles:
+                raise ValueError("at least one cost profile is needed")
+            config = dataclasses.replace(config, profiles=tuple(profiles))
+        if config.time_limit <= 0:
+            raise ValueError(f"time limit must be positive, got {config.time_limit}")
+        self.config = config
+
+    # ------------------------------------------------------------------ entry point
+    def plan(self, scene: Scene) -> Plan:
+        """Plan ``scene``: a :class:`~multipark.plan.Plan` in the world frame.
+
+        Never raises for a bad or unsolvable scene: the plan is then ``ok=False`` with an
+        ``error`` reason (start or target in collision or off the scene, no path, time-out).
+        """
+        t0 = time.perf_counter()
+        run = _Run(t0)
+        try:
+            error = self._scene_error(scene)
+            solutions: list[_Solution] = []
+            if error is None:
+                solutions, error = self._solve(scene, run)
+        except (InputError, ShapelyError) as e:  # malformed geometry in a hand-made scene
+            solutions, error = [], f"bad scene: {e}"
+        ms = (time.perf_counter() - t0) * 1e3
+        info = {"searches": run.searches, "expansions": run.expansions, "log": run.log}
+        if not solutions:
+            return Plan(scene_id=scene.id, ok=False, time_ms=ms, error=error or "no path found",
+                        extra={"expert": info})
+        best = self._select(solutions)
+        ordered = [best] + sorted((s for s in solutions if s is not best), key=lambda s: s.cost)
+        ref = min(s.cost for s in solutions)
+        info["paths"] = [{"goal": s.goal.name, "profile": s.profile.name, "cost": round(s.cost, 3),
+                          "smoothed_segments": s.smoothed} for s in ordered]
+        return Plan(scene_id=scene.id, ok=True, time_ms=ms, path=best.path,
+                    candidates=[Candidate(score=ref / max(s.cost, 1e-9), path=s.path) for s in ordered[1:]],
+                    extra={"expert": info})
+
+    # ------------------------------------------------------------------ steps
+    @staticmethod
+    def _scene_error(scene: Scene) -> str | None:
+        """Why ``scene`` cannot be planned at all, or ``None``."""
+        for name, pose in (("start", scene.start), ("target", scene.target.pose)):
+            p = np.asarray(pose, dtype=float)
+            if p.shape != (3,) or not np.isfinite(p).all():
+                return f"bad scene: {name} pose is not a finite [x, y, yaw]"
+            xmin, ymin, xmax, ymax = np.asarray(scene.bounds, dtype=float)
+            corners = scene.vehicle.footprint(p)
+            if (corners[:, 0] < xmin).any() or (corners[:, 0] > xmax).any() or \
+                    (corners[:, 1] < ymin).any() or (corners[:, 1] > ymax).any():
+                return f"{name} footprint leaves the scene bounds"
+        return None
+
+    def _solve(self, scene: Scene, run: _Run) -> tuple[list[_Solution], str | None]:
+        cfg = self.config
+        exact = ExactCollisionChecker(scene)
+        if exact.collides(np.asarray(scene.start, dtype=float)[None])[0]:
+            return [], "start pose collides with an obstacle"
+        if exact.collides(np.asarray(scene.target.pose, dtype=float)[None])[0]:
+            return [], "target pose collides with an obstacle"
+        checker = GridCollisionChecker(scene, resolution=0.1, tolerance=0.0)
+        goals = goal_variants(scene, exact, cfg.goal_shift, cfg.head_in)
+        searches = {cfg.search.radius_factor: HybridAStar(scene, checker, cfg.search)}
+        refiner = PathRefiner(scene, checker, exact, cfg.smoothing, cfg.smooth)
+        deadline = run.t0 + cfg.time_limit - cfg.reserve
+        ref = cfg.profiles[0]
+
+        def attempt(goal: GoalVariant, profile: CostProfile, until: float,
+                    radius_factor: float = cfg.search.radius_factor,
+                    first_gear: int | None = None) -> tuple[_Solution | None, str]:
+            if radius_factor not in searches:
+                searches[radius_factor] = HybridAStar(
+                    scene, checker, dataclasses.replace(cfg.search, radius_factor=radius_factor))
+            res = searches[radius_factor].search(scene.start, goal.pose, profile, until, first_gear)
+            run.searches += 1
+            run.expansions += res.expansions
+            run.log.append({"goal": goal.name, "profile": profile.name, "radius_factor": radius_factor,
+                            "first_gear": first_gear, "ok": res.ok, "reason": res.reason,
+                            "expansions": res.expansions, "time_s": round(res.time_s, 4)})
+            if not res.ok:
+                return None, res.reason
+            refined = refiner.refine(res.pieces, goal.pose)
+            if refined is None:
+                return None, "path failed the final checks"
+            return _Solution(goal, profile, refined.path, ref.pieces_cost(res.pieces, 1.0 / searches[
+                radius_factor].radius), res, refined.smoothed), ""
+
+        # the first solution: the target, then fallbacks while time is left
+        first: _Solution | None = None
+        reasons = []
+        fallbacks = [(goals[0], cfg.search.radius_factor)]
+        fallbacks += [(goals[0], 1.0)] if cfg.search.radius_factor != 1.0 else []
+        fallbacks += [(g, cfg.search.radius_factor) for g in goals[1:]]
+        for goal, rf in fallbacks:
+            if time.perf_counter() >= deadline:
+                break
+            first, why = attempt(goal, ref, deadline, rf)
+            if first is not None:
+                break
+            reasons.append(f"{goal.name}: {why}")
+            if why == "time-out":
+                break
+        if first is None:
+            timed_out = any(r.endswith("time-out") for r in reasons)
+            head = f"time-out after {cfg.time_limit:g} s" if timed_out else "no path found"
+            return [], f"{head} ({'; '.join(reasons)})" if reasons else head
+        solutions = [first]
+        # further distinct solutions, within a share of time proportional to the first solve
+        now = time.perf_counter()
+        share = min(max(cfg.extra_time_min, cfg.extra_time_factor * (now - run.t0)), cfg.extra_time_max)
+        until = min(deadline, now + share)
+        for goal, profile, gear in self._extra_jobs(goals, first):
+            if len(solutions) >= cfg.max_solutions or time.perf_counter() >= until:
+                break
+            now = time.perf_counter()
+            job_until = min(until, now + max(cfg.extra_job_min, 0.5 * (until - now)))  # no job takes it all
+            sol, _ = attempt(goal, profile, job_until, first_gear=gear)
+            if sol is not None and is_distinct(sol.path, [s.path for s in solutions], cfg.min_distance):
+                solutions.append(sol)
+        return solutions, None
+
+    def _extra_jobs(self, goals: list[GoalVariant],
+                    first: _Solution) -> list[tuple[GoalVariant, CostProfile, int | None]]:
+        """The (goal, profile, first gear) combinations tried after the first solution, most distinct first.
+
+        First the target leaving the start in the other gear (the other chain of the paper's
+        forward-first / backward-first decoding), then, alternately, a new goal variant with
+        the reference profile and the target with a new profile.
+        """
+        profiles = self.config.profiles
+        other_gear = -1 if first.path.segments[0].gear > 0 else 1
+        jobs: list[tuple[GoalVariant, CostProfile, int | None]] = [(first.goal, profiles[0], other_gear)]
+        others = [g for g in goals if g is not first.goal]
+        rest = [p for p in profiles if p is not first.profile]
+        for k in range(max(len(others), len(rest))):
+            if k < len(others):
+                jobs.append((others[k], profiles[0], None))
+            if k < len(rest):
+                jobs.append((first.goal, rest[k], None))
+        jobs += [(g, p, None) for g in others for p in rest]
+        return jobs
+
+    @staticmethod
+    def _select(solutions: list[_Solution]) -> _Solution:
+        """The cheapest solution ending at the target pose itself (the cheapest of all if none does)."""
+        at_target = [s for s in solutions if s.goal.name == "target"]
+        return min(at_target or solutions, key=lambda s: s.cost)
+
+
+def plan_scene(scene: Scene, **options) -> Plan:
+    """Plan one scene with a fresh :class:`ExpertPlanner` (a top-level function for process pools).
+
+    Args:
+        scene: the scene.
+        **options: ``time_limit``, ``profiles`` and/or ``config`` for :class:`ExpertPlanner`.
+    """
+    return ExpertPlanner(**options).plan(scene)
