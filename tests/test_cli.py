@@ -100,9 +100,12 @@ def test_evaluate_refuses_plan_for_unknown_scene(capsys, files, tmp_path):
 
 
 def test_demo(capsys, tmp_path):
+    from multipark.planner.learned import DEFAULT_CHECKPOINT
+
     code, out, err = run(capsys, "demo", "--out", str(tmp_path / "demo"))
     assert code == 0, err
-    assert (tmp_path / "demo" / "scenes-extreme.png").exists()
+    assert (tmp_path / "demo" / "plans-expert.png").exists() and "overall" in out
+    assert (tmp_path / "demo" / "plans-multipark.png").exists() == DEFAULT_CHECKPOINT.exists()
 
 
 def test_console_entry_point_help():

@@ -26,6 +26,7 @@ def test_train_then_plan_then_evaluate(tmp_path, capsys):
                  "--export", str(weights)])
     assert code == 0
     assert (tmp_path / "run" / "final.pt").exists() and weights.exists()
+    assert (tmp_path / "run" / "stage1.pt").exists()  # the teacher-forcing-only model is kept
     assert weights.stat().st_size < (tmp_path / "run" / "final.pt").stat().st_size  # no optimizer state
 
     scenes = tmp_path / "scenes.json"

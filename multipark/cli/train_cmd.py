@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from multipark.cli.args import positive_int
 from multipark.io.errors import InputError
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
@@ -30,6 +31,7 @@ def add_parser(sub) -> None:
     p.add_argument("--out", default="runs/multipark", help="run folder (default: runs/multipark)")
     p.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
     p.add_argument("--export", help="also write the trained weights (model + config only) to this file")
+    p.add_argument("--threads", type=positive_int, help="torch threads per process (overrides num_threads)")
     p.set_defaults(run=run)
 
 
@@ -82,6 +84,8 @@ def run(args) -> int:
         config = load_config(path)
     except (FileNotFoundError, ValueError) as e:
         raise InputError(" ".join(str(e).split())) from None
+    if args.threads:
+        config.num_threads = args.threads  # speed only
     if args.export:
         from multipark.io.atomic import check_writable
 

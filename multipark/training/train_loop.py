@@ -7,7 +7,7 @@ noise, take an optimizer step, log, validate and checkpoint. Single process, or 
 under torchrun (``DistributedDataParallel``; gloo on CPU, NCCL on CUDA).
 
 Outputs in ``out_dir``: ``config.yaml``, ``train.csv``, ``val.csv``, ``last.pt`` (periodic,
-atomic) and ``final.pt`` (when all steps are done), ``tb/`` if TensorBoard is installed.
+atomic), ``stage1.pt`` (the model at the end of teacher forcing, when a stage 2 follows) and ``final.pt`` (when all steps are done), ``tb/`` if TensorBoard is installed.
 """
 
 from __future__ import annotations
@@ -166,11 +166,15 @@ def _train(config: TrainConfig, dataset_train: Dataset, dataset_val: Dataset | N
                                    config.val_top_k, config.val_max_samples, val_hook)
                 logger.log("val", step, {"stage": stage, **metrics})
                 bar.write(f"step {step}: " + ", ".join(f"{k}={v:.4g}" for k, v in metrics.items()))
-            if step % config.ckpt_every == 0 or step == end:
+            stage1_done = step == config.stage1_steps and config.stage2_steps > 0
+            if step % config.ckpt_every == 0 or step == end or stage1_done:
                 rngs = ddp.gather_objects(rng_state(), info)
                 if info.is_main:
                     save_checkpoint(last, model, optimizer, scheduler, step, config, rngs)
-            if val_due or step % config.ckpt_every == 0:
+                    if stage1_done:  # keep the teacher-forcing-only model for comparison
+                        shutil.copyfile(last, out_dir / ".stage1.pt.tmp")
+                        (out_dir / ".stage1.pt.tmp").replace(out_dir / "stage1.pt")
+            if val_due or step % config.ckpt_every == 0 or stage1_done:
                 ddp.barrier(info)
             if step >= end:
                 break

@@ -1,0 +1,138 @@
+"""Evaluate a trained run on the fixed test suites and the DLP scenes, and write the model card.
+
+    python scripts/model_card.py --run runs/multipark --weights multipark/assets/multipark_default.pt \
+        --suites runs/suites --dlp ../shared/data/dlp_dev.json --out multipark/assets/MODEL_CARD.md
+
+Scores the run's ``stage1.pt`` (teacher forcing only) and the shipped weights (both stages) with
+``multipark plan`` + ``multipark evaluate`` semantics, times inference (batch 1, one thread: the
+whole ``plan`` per scene, and the network alone), and writes the card with the training command,
+data size, training time and the metrics. Metrics JSONs go to ``RUN/eval/``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+import yaml
+
+from multipark.dataset.stats import dataset_stats
+from multipark.io.atomic import write_json_atomic
+from multipark.io.scene_io import read_scenes
+from multipark.metrics.evaluate import evaluate
+from multipark.plan import PlanFile
+from multipark.planner.learned import LearnedPlanner
+
+COLS = [("succ_rate", "succ", "{:.3f}"), ("coll_rate", "coll rate", "{:.3f}"), ("coll_prop", "coll prop", "{:.4f}"),
+        ("long_offset", "long [m]", "{:.3f}"), ("lat_offset", "lat [m]", "{:.3f}"),
+        ("orie_offset_deg", "orie [deg]", "{:.2f}"), ("cover_rate", "cover", "{:.3f}"),
+        ("no_plan_rate", "no plan", "{:.3f}"), ("gear_shifts", "gear shifts", "{:.2f}")]
+
+
+def fmt(v, f):
+    return "–" if v is None else f.format(v)
+
+
+def score(planner: LearnedPlanner, scenes, name: str, out: Path) -> dict:
+    plans = [planner.plan(s) for s in scenes]
+    result = evaluate(scenes, PlanFile(planner="multipark", plans=plans), progress=False)
+    write_json_atomic(out / f"{name}.json", result, indent=1)
+    return result["overall"]
+
+
+def time_network(planner: LearnedPlanner, scenes, repeats: int = 1) -> list[float]:
+    feats = [planner._features(s) for s in scenes]
+    times = []
+    with torch.no_grad():
+        for f in feats:
+            for _ in range(repeats):
+                t0 = time.perf_counter()
+                planner.model.generate(f["bev"], f["target_pose"], top_k=planner.top_k)
+                times.append((time.perf_counter() - t0) * 1000)
+    return times
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--run", required=True)
+    ap.add_argument("--weights", required=True)
+    ap.add_argument("--suites", required=True)
+    ap.add_argument("--dlp", default="")
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--train-command", default="multipark train --config multipark_cpu --out runs/multipark "
+                                                "--export multipark/assets/multipark_default.pt")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    run = Path(args.run)
+    (run / "eval").mkdir(exist_ok=True)
+    sets = {d: read_scenes(Path(args.suites) / f"test-{d}.json") for d in ("normal", "complex", "extreme")}
+    if args.dlp and Path(args.dlp).exists():
+        sets["dlp"] = read_scenes(args.dlp)
+    models = {"stage 1 only": run / "stage1.pt", "both stages (shipped)": Path(args.weights)}
+    table = {}
+    timing = {}
+    for label, ckpt in models.items():
+        planner = LearnedPlanner(ckpt, top_k=2)
+        tag = "stage1" if "1" in label else "final"
+        for name, scenes in sets.items():
+            table[(label, name)] = score(planner, scenes, f"{tag}-{name}", run / "eval")
+        if tag == "final":
+            plan_ms = []
+            for s in sets["normal"][:100]:
+                t0 = time.perf_counter()
+                planner.plan(s)
+                plan_ms.append((time.perf_counter() - t0) * 1000)
+            net_ms = time_network(planner, sets["normal"][:100])
+            timing = {"plan": plan_ms, "network": net_ms}
+
+    # training time and data size
+    rows = list(csv.DictReader(open(run / "train.csv")))
+    steps = [int(r["step"]) for r in rows]
+    sec = [float(r["sec_per_step"]) for r in rows]
+    train_s = float(sum(s * (b - a) for s, a, b in zip(sec[1:], steps[:-1], steps[1:])) + sec[0] * steps[0])
+    config = yaml.safe_load(open(run / "config.yaml"))
+    ds = dataset_stats(config["data"]["train_dir"])
+    n_params = sum(p.numel() for p in LearnedPlanner(Path(args.weights)).model.parameters())
+
+    lines = ["# Model card: the shipped MultiPark checkpoint", "",
+             "`multipark/assets/multipark_default.pt` — the planner `multipark plan` uses without `--checkpoint`.",
+             "This card is written by `scripts/model_card.py`; regenerate it, never edit it.", "",
+             "## How it was made", "", f"    {args.train_command}", "",
+             f"- Config: `multipark/configs/multipark_cpu.yaml` ({config['stage1_steps']} teacher-forcing steps + "
+             f"{config['stage2_steps']} argmax-finetuning steps at batch {config['batch_size']}, seed "
+             f"{config['seed']}); {n_params:,} parameters.",
+             f"- Data: `multipark/configs/dataset_default.yaml` — {ds['scenes']} generated scenes (seed "
+             f"{json.load(open(Path(config['data']['train_dir']) / 'dataset.json'))['config']['seed']}), "
+             f"{ds['solved']} solved by the expert, {ds['dropped']} dropped {ds['drop_reasons'] or ''}; "
+             f"{ds['samples']} samples (full {ds['kinds']['full']}, gear-shift starts {ds['kinds']['shift']}, "
+             f"along-path starts {ds['kinds']['along']}).",
+             f"- Training time: {train_s / 60:.1f} min of optimizer steps (data generation excluded) on "
+             f"{platform.machine()} with {torch.get_num_threads()} inference thread(s) here; "
+             f"training threads: {config['num_threads']}.", "",
+             "## Metrics", "",
+             "Fixed test suites (`multipark suites`, 200 scenes per difficulty, seed 1001, mixed slot types, never "
+             "trained on) and the 125 real Dragon Lake Parking scenes (`dlp`), scored by `multipark evaluate` "
+             "(DESIGN.md §3). Rates are fractions of all scenes.", "",
+             "| model | set | " + " | ".join(c[1] for c in COLS) + " |",
+             "|---|---|" + "---:|" * len(COLS)]
+    for (label, name), m in table.items():
+        lines.append(f"| {label} | {name} | " + " | ".join(fmt(m.get(k), f) for k, _, f in COLS) + " |")
+    if timing:
+        p, n = np.array(timing["plan"]), np.array(timing["network"])
+        lines += ["", "## Inference", "",
+                  f"Batch 1, one thread, {len(p)} normal test scenes, {2 * 2} candidates per scene: whole `plan` "
+                  f"(rasterise, network, path conversion) median {np.median(p):.1f} ms, p95 "
+                  f"{np.percentile(p, 95):.1f} ms; network alone median {np.median(n):.1f} ms, p95 "
+                  f"{np.percentile(n, 95):.1f} ms. Machine: {platform.platform()}, {platform.processor() or ''}."]
+    Path(args.out).write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
