@@ -1,8 +1,10 @@
 """``multipark dataset``: generate scenes, run the expert, write shards — resumable and parallel.
 
 Scene ``i`` of a dataset is target ``i mod 3`` of lot ``i // 3``; the lot's difficulty and slot
-type are drawn from the config's mixes with ``default_rng([seed, lot, 0x5eed])``, so a dataset is
-a deterministic function of its config. Shard ``k`` holds scenes ``[k·shard_size, (k+1)·shard_size)``.
+type are drawn from the config's mixes with ``default_rng([seed, lot, 0x5eed])``, so a dataset's
+scenes are a deterministic function of its config. Its expert solutions are not quite: the
+expert works to wall-clock budgets, so on a slower or busier machine a scene may get fewer
+alternative solutions (or, rarely, none within the budget). Shard ``k`` holds scenes ``[k·shard_size, (k+1)·shard_size)``.
 A shard file is written atomically once all its scenes are planned, so a killed run loses at
 most the shards in flight and resumes with the missing ones; ``shards=(a, b)`` restricts a run
 to shard indices ``a ≤ k < b`` so separate machines can build disjoint parts of one dataset.
