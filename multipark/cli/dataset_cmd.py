@@ -15,6 +15,8 @@ def _shard_range(text: str) -> tuple[int, int]:
         a, b = (int(x) for x in text.split(":"))
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected FIRST:END shard indices, got {text!r}") from None
+    if not 0 <= a < b:
+        raise argparse.ArgumentTypeError(f"expected FIRST:END with 0 <= FIRST < END, got {text!r}")
     return a, b
 
 

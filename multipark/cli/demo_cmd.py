@@ -10,6 +10,8 @@ from __future__ import annotations
 import os
 import sys
 
+from multipark.cli.args import nonneg_int
+
 
 def add_parser(sub) -> None:
     p = sub.add_parser("demo", help="run the embedded default end to end",
@@ -17,7 +19,7 @@ def add_parser(sub) -> None:
                                    "and with the shipped MultiPark checkpoint, print the metrics of both and draw "
                                    "the plans (selected path thick, candidates thin) to PNGs.")
     p.add_argument("--out", default="multipark-demo", help="output folder (default: ./multipark-demo)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    p.add_argument("--seed", type=nonneg_int, default=0, help="random seed (default: 0)")
     p.set_defaults(run=run)
 
 

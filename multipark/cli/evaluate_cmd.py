@@ -29,7 +29,7 @@ def run(args) -> int:
 
     if args.out:
         check_writable(args.out)
-    scenes = read_scenes(args.scenes)
+    scenes = read_scenes(args.scenes, require_scenes=True)
     plan_file = read_plans(args.plans)
     try:
         result = evaluate(scenes, plan_file, progress=not args.no_progress)

@@ -55,7 +55,7 @@ def run(args) -> int:
     from multipark.plan import PlanFile
 
     check_writable(args.out)
-    scenes = read_scenes(args.scenes)
+    scenes = read_scenes(args.scenes, require_scenes=True)
     plans = plan_all(scenes, args.time_limit, args.workers, not args.no_progress)
     write_plans(args.out, PlanFile(planner="expert", plans=plans))
     ok = sum(p.ok for p in plans)

@@ -10,11 +10,12 @@ from multipark.cli.args import positive_int
 from multipark.io.atomic import check_writable
 from multipark.io.errors import InputError
 
-METHODS = ("multipark",)
+METHODS = ("multipark", "goalstatus", "onlyreg", "parkinge2e", "parkingmlp", "transfuser",
+           "transparking")  # = multipark.model.config.METHODS
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("plan", help="plan scenes with MultiPark (the shipped checkpoint by default)",
+    p = sub.add_parser("plan", help="plan scenes with MultiPark or a baseline (the shipped MultiPark by default)",
                        description="Rasterise each scene from its start pose, roll the model out (forward-first "
                                    "and backward-first chains, several first-segment branches) and write plan "
                                    "JSON v1 in world coordinates: the best path and the candidates, with the "
@@ -22,7 +23,8 @@ def add_parser(sub) -> None:
     p.add_argument("scenes", help="scene file (.json)")
     p.add_argument("--out", required=True, help="plan file to write (.json)")
     p.add_argument("--checkpoint", help="checkpoint or exported weights (default: the shipped checkpoint)")
-    p.add_argument("--method", default="multipark", choices=METHODS, help="planner (default: multipark)")
+    p.add_argument("--method", choices=METHODS,
+                   help="planner the checkpoint must hold (default: whatever it holds, see its model config)")
     p.add_argument("--top-k", type=positive_int, default=2,
                    help="first-segment branches per gear; 2·K candidates per scene (default: 2)")
     p.add_argument("--threads", type=positive_int, default=1, help="torch threads (default: 1)")
@@ -39,18 +41,17 @@ def run(args) -> int:
     from multipark.planner.learned import DEFAULT_CHECKPOINT, LearnedPlanner
 
     check_writable(args.out)
-    scenes = read_scenes(args.scenes)
+    scenes = read_scenes(args.scenes, require_scenes=True)
     torch.set_num_threads(args.threads)
     ckpt = args.checkpoint or DEFAULT_CHECKPOINT
     try:
-        planner = LearnedPlanner(ckpt, top_k=args.top_k)
+        planner = LearnedPlanner(ckpt, top_k=args.top_k)  # InputError: not a usable checkpoint
     except FileNotFoundError:
         raise InputError("no such checkpoint", file=str(ckpt)) from None
-    except (ValueError, RuntimeError, KeyError) as e:
-        raise InputError(f"not a usable MultiPark checkpoint: {' '.join(str(e).split())[:200]}",
-                         file=str(ckpt)) from None
+    if args.method is not None and args.method != planner.name:
+        raise InputError(f"the checkpoint holds a {planner.name} model, not {args.method}", file=str(ckpt))
     plans = [planner.plan(s) for s in tqdm(scenes, desc="plan", unit="scene", disable=args.no_progress)]
-    write_plans(args.out, PlanFile(planner=args.method, plans=plans,
+    write_plans(args.out, PlanFile(planner=planner.name, plans=plans,
                                    extra={"checkpoint": str(ckpt)}))
     sys.stdout.write(f"planned {sum(p.ok for p in plans)}/{len(plans)} scenes; wrote {args.out}\n")
     return 0

@@ -28,9 +28,7 @@ def run(args) -> int:
     from multipark.viz.scene_plot import save_scene_png
 
     check_writable(args.out)
-    scenes = read_scenes(args.scenes)
-    if not scenes:
-        raise InputError("the file holds no scenes", file=args.scenes, field="scenes")
+    scenes = read_scenes(args.scenes, require_scenes=True)
     if args.scene_id is not None:
         match = [s for s in scenes if s.id == args.scene_id]
         if not match:

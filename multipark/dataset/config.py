@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 from dataclasses import asdict, dataclass, field, fields
 
 import yaml
 
+from multipark.io.config_check import check_types, yaml_error_text
 from multipark.io.errors import InputError
 
 DATASET_FORMAT_VERSION = 1
@@ -34,8 +36,9 @@ class DatasetConfig:
         for name in ("scenes", "shard_size", "pieces", "max_segments"):
             if int(getattr(self, name)) <= 0:
                 raise InputError(f"must be positive, got {getattr(self, name)}", field=name)
-        if self.along_starts < 0:
-            raise InputError("must not be negative", field="along_starts")
+        for name in ("seed", "along_starts"):
+            if getattr(self, name) < 0:
+                raise InputError(f"must not be negative, got {getattr(self, name)}", field=name)
         if self.expert_time_limit <= 0:
             raise InputError("must be positive", field="expert_time_limit")
         for name, allowed in (("difficulty_mix", ("normal", "complex", "extreme")),
@@ -46,7 +49,7 @@ class DatasetConfig:
             for k, v in mix.items():
                 if k not in allowed:
                     raise InputError(f"unknown key {k!r}, expected one of {', '.join(allowed)}", field=name)
-                if not isinstance(v, (int, float)) or v < 0:
+                if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
                     raise InputError(f"share of {k!r} must be a non-negative number", field=name)
             if sum(mix.values()) <= 0:
                 raise InputError("shares sum to zero", field=name)
@@ -72,6 +75,7 @@ class DatasetConfig:
         if unknown:
             raise InputError(f"unknown key {unknown[0]!r}", file=source, field=unknown[0])
         try:
+            check_types(cls, d)
             return cls(**d)
         except InputError as e:
             raise e.located(file=source) from None
@@ -85,6 +89,10 @@ class DatasetConfig:
                 d = yaml.safe_load(f) or {}
         except FileNotFoundError:
             raise InputError("no such file", file=path) from None
-        except (OSError, yaml.YAMLError) as e:
+        except yaml.YAMLError as e:
+            raise InputError(yaml_error_text(e), file=path) from None
+        except IsADirectoryError:
+            raise InputError("is a directory, expected a YAML file", file=path) from None
+        except (OSError, UnicodeDecodeError) as e:
             raise InputError(f"cannot read YAML: {' '.join(str(e).split())}", file=path) from None
         return cls.from_dict(d.get("dataset", d) if isinstance(d, dict) else d, source=path)

@@ -115,7 +115,7 @@ def build_dataset(root: str | Path, config: DatasetConfig, *, workers: int = 1, 
     t0 = time.perf_counter()
     pending: dict[int, dict[int, tuple]] = {k: {} for k in todo}
     shard_of = {i: k for k in todo for i in _shard_scene_range(config, k)}
-    bar = tqdm(total=len(jobs), desc="dataset", unit="scene", disable=not progress, dynamic_ncols=True)
+    bar = tqdm(total=len(jobs), desc="dataset", unit="scene", disable=not progress or not jobs, dynamic_ncols=True)
     ctx = mp.get_context("spawn") if workers > 1 else None
     pool = ctx.Pool(workers) if ctx else None
     try:

@@ -14,7 +14,7 @@ import os
 from pathlib import Path
 
 from multipark.dataset.config import DATASET_FORMAT_VERSION, DatasetConfig
-from multipark.io.atomic import write_bytes_atomic, write_json_atomic
+from multipark.io.atomic import check_folder_writable, write_bytes_atomic, write_json_atomic
 from multipark.io.errors import InputError
 
 MANIFEST = "dataset.json"
@@ -54,12 +54,14 @@ def shard_is_complete(root: str | os.PathLike, index: int) -> bool:
         return False
 
 
-def open_dataset_dir(root: str | os.PathLike, config: DatasetConfig) -> None:
-    """Create ``root`` with its manifest, or check that an existing one was built from ``config``.
+def check_dataset_dir(root: str | os.PathLike, config: DatasetConfig) -> bool:
+    """Check, without writing anything, that ``root`` can hold the dataset of ``config``.
+
+    Returns:
+        Whether ``root`` already holds that dataset's manifest.
 
     Raises:
-        InputError: the directory holds a dataset of another format version or config, or
-            other files without a manifest.
+        InputError: as :func:`open_dataset_dir`.
     """
     root = Path(root)
     man = root / MANIFEST
@@ -70,6 +72,9 @@ def open_dataset_dir(root: str | os.PathLike, config: DatasetConfig) -> None:
             have = json.loads(man.read_text())
         except (OSError, ValueError) as e:
             raise InputError(f"unreadable manifest: {e}", file=str(man)) from None
+        if not isinstance(have, dict) or not isinstance(have.get("config", {}), dict):
+            raise InputError("unreadable manifest: expected an object with format, digest and config",
+                             file=str(man))
         if have.get("format") != DATASET_FORMAT_VERSION:
             raise InputError(f"dataset format {have.get('format')!r} differs from {DATASET_FORMAT_VERSION}; "
                              "use another directory", file=str(man), field="format")
@@ -77,9 +82,24 @@ def open_dataset_dir(root: str | os.PathLike, config: DatasetConfig) -> None:
             diff = sorted(k for k, v in config.to_dict().items() if have.get("config", {}).get(k) != v)
             raise InputError(f"built from another config (differs in {', '.join(diff) or 'format'}); "
                              "use another directory or the same config", file=str(man), field="config")
-        return
+        return True
     if root.exists() and any(root.iterdir()):
         raise InputError("not empty and holds no dataset manifest; refusing to write there", file=str(root))
+    check_folder_writable(root)
+    return False
+
+
+def open_dataset_dir(root: str | os.PathLike, config: DatasetConfig) -> None:
+    """Create ``root`` with its manifest, or check that an existing one was built from ``config``.
+
+    Raises:
+        InputError: the directory holds a dataset of another format version or config, or
+            other files without a manifest.
+    """
+    if check_dataset_dir(root, config):
+        return
+    root = Path(root)
+    man = root / MANIFEST
     try:
         root.mkdir(parents=True, exist_ok=True)
     except OSError as e:

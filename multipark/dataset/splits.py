@@ -39,7 +39,9 @@ def write_test_suites(root: str | os.PathLike, count: int = SUITE_SIZE) -> list[
     from multipark.io.scene_io import write_scenes
     from multipark.scenes.generator import generate_scenes
 
-    root = Path(root)
+    from multipark.io.atomic import check_folder_writable
+
+    root = check_folder_writable(root)
     try:
         root.mkdir(parents=True, exist_ok=True)
     except OSError as e:

@@ -27,19 +27,47 @@ def check_writable(path: str | os.PathLike) -> Path:
     return path
 
 
+def check_folder_writable(path: str | os.PathLike) -> Path:
+    """Fail early, before any work, when the folder ``path`` can neither be used nor created.
+
+    Raises:
+        InputError: ``path`` is a file, or its nearest existing ancestor is no writable folder.
+    """
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise InputError("exists and is not a directory", file=str(path))
+    probe = path.absolute()
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    if not probe.is_dir():
+        raise InputError(f"cannot create a folder under {str(probe)!r}, which is not a directory", file=str(path))
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise InputError(f"folder {str(probe)!r} is not writable", file=str(path))
+    return path
+
+
 def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically; a crash leaves the old file or the new one."""
+    """Write ``data`` to ``path`` atomically; a crash leaves the old file or the new one.
+
+    Raises:
+        InputError: ``path`` cannot be written (see :func:`check_writable`; or the file system refuses).
+    """
     path = check_writable(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as e:
+        raise InputError(f"cannot write there: {e.strerror or e}", file=str(path)) from None
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as e:
         if os.path.exists(tmp):
             os.unlink(tmp)
+        if isinstance(e, OSError):
+            raise InputError(f"cannot write: {e.strerror or e}", file=str(path)) from None
         raise
 
 

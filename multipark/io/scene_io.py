@@ -92,13 +92,21 @@ def scenes_from_obj(obj, file: str | None = None) -> tuple[list[Scene], dict]:
     return scenes, extra
 
 
-def read_scenes(path: str | os.PathLike) -> list[Scene]:
+def read_scenes(path: str | os.PathLike, *, require_scenes: bool = False) -> list[Scene]:
     """Read and validate a scene file. Never modifies the file.
+
+    Args:
+        path: the scene file.
+        require_scenes: refuse a file that holds no scenes (the command-line verbs, which
+            have nothing to do without one).
 
     Raises:
         InputError: one line naming the file, the scene and the field.
     """
-    return scenes_from_obj(read_json(path), file=str(path))[0]
+    scenes = scenes_from_obj(read_json(path), file=str(path))[0]
+    if require_scenes and not scenes:
+        raise InputError("the file holds no scenes", file=str(path), field="scenes")
+    return scenes
 
 
 def write_scenes(path: str | os.PathLike, scenes: list[Scene], extra: dict | None = None) -> None:

@@ -16,6 +16,7 @@ import numpy as np
 import torch
 
 from multipark.io.atomic import write_bytes_atomic
+from multipark.io.errors import InputError
 from multipark.model.build import build_model
 from multipark.model.multipark_model import MultiPark
 from multipark.training.config import TrainConfig
@@ -53,21 +54,43 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
     """Read a checkpoint dict.
 
     Raises:
-        FileNotFoundError: no such file; ValueError: not a MultiPark checkpoint.
+        FileNotFoundError: no such file; InputError (a ValueError): a folder, or a file that is
+            not a MultiPark checkpoint (not a torch file, or one without model and config).
     """
     path = Path(path)
+    if path.is_dir():
+        raise InputError("is a directory, expected a checkpoint file", file=str(path))
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such checkpoint")
-    state = torch.load(path, map_location=map_location, weights_only=False)
-    if not isinstance(state, dict) or "model" not in state or "config" not in state:
-        raise ValueError(f"{path}: not a MultiPark checkpoint")
+    try:
+        state = torch.load(path, map_location=map_location, weights_only=False)
+    except Exception as e:  # unpickling raises many types (UnpicklingError, RuntimeError, EOFError, ...)
+        raise InputError(f"not a MultiPark checkpoint ({type(e).__name__}: {_short(e)})", file=str(path)) from None
+    if (not isinstance(state, dict) or "model" not in state or not isinstance(state.get("config"), dict)):
+        raise InputError("not a MultiPark checkpoint (no model weights and training config)", file=str(path))
     return state
 
 
 def load_model(checkpoint_path: str | Path, device: str | torch.device = "cpu") -> tuple[MultiPark, TrainConfig]:
-    """The trained model (in eval mode, on ``device``) and its training config."""
+    """The trained model (in eval mode, on ``device``) and its training config.
+
+    Raises:
+        FileNotFoundError: no such file; InputError: not a usable MultiPark checkpoint.
+    """
     state = load_checkpoint(checkpoint_path, map_location=device)
-    config = TrainConfig.from_dict(state["config"])
+    try:
+        config = TrainConfig.from_dict(state["config"])
+    except (TypeError, ValueError, ArithmeticError) as e:
+        raise InputError(f"unusable training config: {_short(e)}", file=str(checkpoint_path)) from None
     model = build_model(config.model)
-    model.load_state_dict(state["model"])
+    try:
+        model.load_state_dict(state["model"])
+    except (RuntimeError, TypeError, AttributeError) as e:
+        raise InputError(f"the weights do not fit the model of its config: {_short(e)}",
+                         file=str(checkpoint_path)) from None
     return model.to(device).eval(), config
+
+
+def _short(e: BaseException, limit: int = 160) -> str:
+    text = " ".join(str(e).split())
+    return text if len(text) <= limit else text[: limit - 3] + "..."

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
 import yaml
 
+from multipark.io.config_check import check_types, yaml_error_text
 from multipark.model.config import ModelConfig
 from multipark.training.data_spec import DataSpec
 from multipark.model.loss_config import LossConfig
@@ -50,6 +52,7 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         if isinstance(self.model, dict):
+            _check_model_values(self.model)
             self.model = ModelConfig.from_dict(self.model)
         if isinstance(self.loss, dict):
             self.loss = LossConfig.from_dict(self.loss)
@@ -61,10 +64,34 @@ class TrainConfig:
         unknown = sorted(set(self.vehicle) - set(Vehicle.__dataclass_fields__))
         if unknown:
             raise ValueError(f"vehicle: unknown field(s) {', '.join(unknown)}")
+        for k, v in self.vehicle.items():
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ValueError(f"vehicle.{k} must be a number, got {v!r}")
+            if v < 0 or (v == 0 and not k.endswith("overhang")):
+                raise ValueError(f"vehicle.{k} must be {'>= 0' if k.endswith('overhang') else 'positive'}, got {v}")
         if self.batch_size < 1 or self.stage1_steps < 0 or self.stage2_steps < 0:
             raise ValueError("batch_size must be >= 1 and the stage step counts >= 0")
         if self.stage1_steps + self.stage2_steps == 0:
             raise ValueError("stage1_steps + stage2_steps is 0: nothing to train")
+        for name, least in _AT_LEAST.items():
+            if getattr(self, name) < least:
+                raise ValueError(f"{name} must be >= {least}, got {getattr(self, name)}")
+        if self.stop_at_step is not None and self.stop_at_step < 1:
+            raise ValueError(f"stop_at_step must be >= 1 (or null), got {self.stop_at_step}")
+        if not (self.lr > 0 and self.stage2_lr > 0):
+            raise ValueError(f"lr and stage2_lr must be positive, got {self.lr}, {self.stage2_lr}")
+        if self.weight_decay < 0 or self.grad_clip < 0 or not 0 <= self.min_lr_ratio <= 1:
+            raise ValueError("weight_decay and grad_clip must be >= 0 and min_lr_ratio within [0, 1]")
+        if self.loss.outcome_modalities != "none" and self.loss.rollout_top_k < 1:
+            raise ValueError(f"loss.rollout_top_k must be >= 1 when outcome_modalities is "
+                             f"{self.loss.outcome_modalities!r}, got {self.loss.rollout_top_k}")
+        if self.device not in ("cpu", "auto"):
+            import torch
+
+            try:
+                torch.device(self.device)
+            except RuntimeError:
+                raise ValueError(f"device must be 'cpu', 'cuda', 'cuda:N' or 'auto', got {self.device!r}") from None
         vmax = self.get_vehicle().max_curvature
         if self.model.kappa_max > vmax + 1e-9:
             raise ValueError(f"model.kappa_max={self.model.kappa_max} exceeds the vehicle's 1/R_min={vmax:.4f}")
@@ -89,11 +116,34 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> "TrainConfig":
+        """A config from a mapping (YAML, checkpoint); unknown fields and values of the wrong type are refused."""
+        if not isinstance(d, dict):
+            raise ValueError(f"train config: expected a mapping, got {type(d).__name__}")
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(d) - known)
         if unknown:
             raise ValueError(f"train config: unknown field(s) {', '.join(unknown)}")
+        check_types(cls, d)
         return cls(**d)
+
+
+# smallest allowed values of the counting fields (the step counts and batch_size are checked above)
+_AT_LEAST = {"log_every": 1, "ckpt_every": 1, "val_batch_size": 1, "val_top_k": 1, "val_every": 0,
+             "val_max_samples": 0, "warmup_steps": 0, "num_threads": 0, "num_workers": 0, "seed": 0}
+_MODEL_POSITIVE = ("bev_height", "bev_width", "in_channels", "d_model", "n_heads", "n_dec_layers", "ffn_dim", "n_lon",
+                   "n_lat", "n_segments", "n_pieces", "bev_resolution", "pe_min_period", "pe_max_period")
+
+
+def _check_model_values(m: dict) -> None:
+    """Refuse sizes of a ``model`` mapping that no network can have (before ModelConfig divides by them)."""
+    for name in _MODEL_POSITIVE:
+        if name in m and not m[name] > 0:
+            raise ValueError(f"model.{name} must be positive, got {m[name]}")
+    if "encoder_channels" in m and not all(c > 0 for c in m["encoder_channels"]):
+        raise ValueError(f"model.encoder_channels must all be positive, got {list(m['encoder_channels'])}")
+    for name in ("dropout", "attn_dropout"):
+        if name in m and not 0 <= m[name] < 1:
+            raise ValueError(f"model.{name} must be within [0, 1), got {m[name]}")
 
 
 def load_config(path: str | Path) -> TrainConfig:
@@ -110,12 +160,16 @@ def load_config(path: str | Path) -> TrainConfig:
     try:
         data = yaml.safe_load(p.read_text(encoding="utf-8")) or {}
     except yaml.YAMLError as e:
-        raise ValueError(f"{p}: malformed YAML: {e}") from None
+        raise ValueError(f"{p}: {yaml_error_text(e)}") from None
+    except IsADirectoryError:
+        raise ValueError(f"{p}: is a directory, expected a YAML file") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise ValueError(f"{p}: cannot read: {e}") from None
     if not isinstance(data, dict):
         raise ValueError(f"{p}: expected a mapping at the top level")
     try:
         return TrainConfig.from_dict(data)
-    except (TypeError, ValueError) as e:
+    except (TypeError, ValueError, ArithmeticError) as e:
         raise ValueError(f"{p}: {e}") from None
 
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields
 
+SAMPLE_KINDS = ("full", "shift", "along")  # the sample kinds a dataset holds (multipark.dataset.samples)
+
 
 @dataclass
 class DataSpec:
@@ -25,6 +27,9 @@ class DataSpec:
         self.kinds = tuple(self.kinds)
         if self.val_scenes < 0 or self.workers < 1 or self.max_points < 1:
             raise ValueError("data: val_scenes must be >= 0, workers and max_points >= 1")
+        bad = [k for k in self.kinds if k not in SAMPLE_KINDS]
+        if bad or not self.kinds:
+            raise ValueError(f"data.kinds: expected one or more of {', '.join(SAMPLE_KINDS)}, got {list(self.kinds)}")
 
     def to_dict(self) -> dict:
         d = asdict(self)

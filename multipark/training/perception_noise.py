@@ -41,6 +41,14 @@ class NoiseConfig:
     slot_jitter_prob: float = 0.3  # probability that a sample's PSD + target channels are translated
     slot_jitter_max_px: int = 1  # largest slot translation per axis [pixels]
 
+    def __post_init__(self) -> None:
+        for name in ("drop_prob", "drop_blob_prob", "shift_prob", "slot_jitter_prob"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"noise.{name} must be within [0, 1], got {getattr(self, name)}")
+        for name in ("shift_max_px", "slot_jitter_max_px"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"noise.{name} must be >= 0, got {getattr(self, name)}")
+
     def to_dict(self) -> dict:
         return asdict(self)
 
