@@ -1,8 +1,8 @@
 # MultiPark, default CPU configuration: the one the shipped checkpoint is trained with.
 #   multipark train --config multipark_cpu --out runs/multipark --export multipark/assets/multipark_default.pt
 # builds the default dataset (multipark/configs/dataset_default.yaml) and the validation set when
-# missing, then trains both stages on 2 CPU threads: 3500 steps of teacher forcing at batch 16,
-# then 500 steps of argmax finetuning with 3 first-segment branches per gear.
+# missing, then trains both stages on 2 CPU threads: 2500 steps of teacher forcing at batch 16,
+# then 300 steps of argmax finetuning with 3 first-segment branches per gear.
 # Every field is documented in multipark/training/config.py, multipark/training/data_spec.py,
 # multipark/model/config.py, multipark/model/loss_config.py and multipark/training/perception_noise.py.
 data:
@@ -76,8 +76,8 @@ device: cpu
 num_threads: 2
 batch_size: 16
 num_workers: 0
-stage1_steps: 3500
-stage2_steps: 500          # 0: ablation "w/o argmax finetuning"
+stage1_steps: 2500
+stage2_steps: 300          # 0: ablation "w/o argmax finetuning"
 lr: 0.0005
 stage2_lr: 0.0001
 min_lr_ratio: 0.05

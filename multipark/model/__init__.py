@@ -7,6 +7,9 @@
 - :func:`build_targets` — per-segment supervision (anchor matching, validity) from a batch.
 - :class:`EgoESDF` — the ego-centric ESDF of the footprint for the collision loss.
 
+Baselines of the paper's Table I on the same scene encoder: :mod:`multipark.model.baselines`
+(``ModelConfig.kind``; :func:`build_model` / :func:`build_criterion` pick them).
+
 Where the paper is vague, we chose (details in the named modules):
 
 - anchors (:mod:`.anchors`): uniform segment lengths 1 / 5 / 9 m x steering-signed turn

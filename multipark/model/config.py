@@ -5,6 +5,9 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, fields
 
+MODEL_KINDS = ("multipark", "onlyreg", "parkinge2e", "parkingmlp", "transfuser", "transparking")
+METHODS = ("multipark", "goalstatus") + MODEL_KINDS[1:]  # ModelConfig.method: what a checkpoint holds
+
 
 @dataclass
 class ModelConfig:
@@ -48,6 +51,11 @@ class ModelConfig:
     anchor_length_min: float = 1.0  # segment length of the "short" anchors [m]
     anchor_length_max: float = 9.0  # segment length of the "long" anchors [m]
     anchor_turn_max: float = math.pi / 2  # steering-signed heading change of "sharp left/right" [rad]
+    # --- which network (paper Table I): all share the scene encoder above
+    kind: str = "multipark"  # one of MODEL_KINDS (see multipark/model/baselines/)
+    path_points: int = 30  # waypoint baselines: points per path after the start (GT subsampled to this many)
+    coord_bins: int = 200  # parkinge2e, transparking: uniform bins over the BEV extent for each of x and y
+    n_paths: int = 6  # parkingmlp: K anchor-free paths per scene
 
     def __post_init__(self) -> None:
         self.encoder_channels = tuple(int(c) for c in self.encoder_channels)
@@ -61,6 +69,17 @@ class ModelConfig:
             raise ValueError(f"kappa_max must be positive, got {self.kappa_max}")
         if not self.encoder_channels:
             raise ValueError("encoder_channels must name at least one stage")
+        if self.kind not in MODEL_KINDS:
+            raise ValueError(f"model kind must be one of {MODEL_KINDS}, got {self.kind!r}")
+        if self.kind == "onlyreg" and self.n_lon * self.n_lat != 1:
+            raise ValueError("kind 'onlyreg' regresses one path: it needs n_lon = n_lat = 1")
+        if self.path_points < 1 or self.coord_bins < 2 or self.n_paths < 1:
+            raise ValueError("need path_points >= 1, coord_bins >= 2 and n_paths >= 1")
+
+    @property
+    def method(self) -> str:
+        """The paper's name of this network: its ``kind``, or ``goalstatus`` for MultiPark without OCC input."""
+        return "goalstatus" if self.kind == "multipark" and not self.use_occ else self.kind
 
     @property
     def n_queries(self) -> int:

@@ -26,7 +26,7 @@ def _to_world(start: np.ndarray, cand: Candidate) -> Candidate:
 
 
 class LearnedPlanner:
-    """MultiPark from a checkpoint.
+    """MultiPark (or a baseline of multipark.model.baselines: whatever the checkpoint holds) from a checkpoint.
 
     Args:
         checkpoint: a training checkpoint or an exported weights file; ``None`` = the shipped default.
@@ -39,7 +39,7 @@ class LearnedPlanner:
 
         path = Path(checkpoint) if checkpoint is not None else DEFAULT_CHECKPOINT
         self.model, self.config = load_model(path, device=device)
-        self.name = "multipark"
+        self.name = self.config.model.method
         self.checkpoint = path
         self.top_k = top_k
         self.device = torch.device(device)

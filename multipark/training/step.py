@@ -19,12 +19,19 @@ def compute_losses(model: nn.Module, criterion: MultiParkCriterion, anchors: Anc
     The stage-2 rollouts branch on ``loss.rollout_top_k`` first-segment queries per gear, the
     GT winner always among them (so the "winner" outcome modality exists).
 
+    A baseline's criterion (:class:`~multipark.model.baselines.path_criterion.PathCriterion`)
+    names the model's inputs itself and needs no segment targets.
+
     Args:
-        model: :class:`MultiPark` or its DistributedDataParallel wrapper.
+        model: :class:`MultiPark` (or a baseline) or its DistributedDataParallel wrapper.
 
     Returns:
         ``(total, terms)``: the weighted total and the unweighted terms.
     """
+    if hasattr(criterion, "model_inputs"):  # a baseline (multipark.model.baselines): no segment targets
+        outputs = model(batch["bev"], batch["target_pose"], **criterion.model_inputs(batch))
+        losses = criterion(outputs, batch, stage=stage)
+        return criterion.total(losses, stage), losses
     cfg = criterion.cfg
     targets = build_targets(batch, anchors, (cfg.stop_jitter_pos, cfg.stop_jitter_yaw) if jitter else (0.0, 0.0))
     top_k = min(cfg.rollout_top_k, anchors.pad_index) if criterion.use_outcome(stage) else 0
