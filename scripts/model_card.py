@@ -65,6 +65,9 @@ def main() -> None:
     ap.add_argument("--suites", required=True)
     ap.add_argument("--dlp", default="")
     ap.add_argument("--out", required=True)
+    ap.add_argument("--compare", default="", help="another checkpoint to score beside the shipped one")
+    ap.add_argument("--compare-label", default="compare")
+    ap.add_argument("--note", default="", help="a paragraph on how the shipped weights relate to the command")
     ap.add_argument("--train-command", default="multipark train --config multipark_cpu --out runs/multipark "
                                                 "--export multipark/assets/multipark_default.pt")
     args = ap.parse_args()
@@ -74,15 +77,17 @@ def main() -> None:
     sets = {d: read_scenes(Path(args.suites) / f"test-{d}.json") for d in ("normal", "complex", "extreme")}
     if args.dlp and Path(args.dlp).exists():
         sets["dlp"] = read_scenes(args.dlp)
-    models = {"stage 1 only": run / "stage1.pt", "both stages (shipped)": Path(args.weights)}
+    models = {"shipped": Path(args.weights)}
+    if args.compare:
+        models[args.compare_label] = Path(args.compare)
     table = {}
     timing = {}
     for label, ckpt in models.items():
         planner = LearnedPlanner(ckpt, top_k=2)
-        tag = "stage1" if "1" in label else "final"
+        tag = "shipped" if label == "shipped" else "compare"
         for name, scenes in sets.items():
             table[(label, name)] = score(planner, scenes, f"{tag}-{name}", run / "eval")
-        if tag == "final":
+        if tag == "shipped":
             plan_ms = []
             for s in sets["normal"][:100]:
                 t0 = time.perf_counter()
@@ -114,7 +119,7 @@ def main() -> None:
              f"along-path starts {ds['kinds']['along']}).",
              f"- Training time: {train_s / 60:.1f} min of optimizer steps (data generation excluded) on "
              f"{platform.machine()} with {torch.get_num_threads()} inference thread(s) here; "
-             f"training threads: {config['num_threads']}.", "",
+             f"training threads: {config['num_threads']}.", ""] + ([args.note, ""] if args.note else []) + [
              "## Metrics", "",
              "Fixed test suites (`multipark suites`, 200 scenes per difficulty, seed 1001, mixed slot types, never "
              "trained on) and the 125 real Dragon Lake Parking scenes (`dlp`), scored by `multipark evaluate` "

@@ -1,8 +1,8 @@
 # MultiPark, default CPU configuration: the one the shipped checkpoint is trained with.
 #   multipark train --config multipark_cpu --out runs/multipark --export multipark/assets/multipark_default.pt
 # builds the default dataset (multipark/configs/dataset_default.yaml) and the validation set when
-# missing, then trains both stages on 2 CPU threads: 2500 steps of teacher forcing at batch 16,
-# then 300 steps of argmax finetuning with 3 first-segment branches per gear.
+# missing, then trains on 2 CPU threads: 2500 steps of teacher forcing at batch 16;
+# argmax finetuning (stage2_steps) is off until it stops degrading the model (see the model card).
 # Every field is documented in multipark/training/config.py, multipark/training/data_spec.py,
 # multipark/model/config.py, multipark/model/loss_config.py and multipark/training/perception_noise.py.
 data:
@@ -77,7 +77,7 @@ num_threads: 2
 batch_size: 16
 num_workers: 0
 stage1_steps: 2500
-stage2_steps: 300          # 0: ablation "w/o argmax finetuning"
+stage2_steps: 0            # off by default: 300 steps lowered success (multipark/assets/MODEL_CARD.md); 0 = ablation "w/o argmax finetuning"
 lr: 0.0005
 stage2_lr: 0.0001
 min_lr_ratio: 0.05

@@ -79,7 +79,7 @@ num_threads: 2
 batch_size: 16
 num_workers: 0
 stage1_steps: 2500
-stage2_steps: 300          # 0: ablation "w/o argmax finetuning"
+stage2_steps: 0            # 0: ablation "w/o argmax finetuning"
 lr: 0.0005
 stage2_lr: 0.0001
 min_lr_ratio: 0.05
