@@ -138,3 +138,15 @@ def yaml_error_text(e: Exception) -> str:
     if mark is not None and problem:
         return f"malformed YAML at line {mark.line + 1} column {mark.column + 1}: {problem}"
     return f"malformed YAML: {' '.join(str(e).split())}"
+
+
+def build_known(cls, d: dict, section: str):
+    """``cls(**d)`` for a config dataclass, refusing keys that are not its fields.
+
+    Raises:
+        ValueError: naming the section and the unknown field(s).
+    """
+    unknown = sorted(set(d) - {f.name for f in dataclasses.fields(cls)})
+    if unknown:
+        raise ValueError(f"{section} config: unknown field(s) {', '.join(unknown)}")
+    return cls(**d)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 
 MODEL_KINDS = ("multipark", "onlyreg", "parkinge2e", "parkingmlp", "transfuser", "transparking")
 METHODS = ("multipark", "goalstatus") + MODEL_KINDS[1:]  # ModelConfig.method: what a checkpoint holds
@@ -103,8 +103,6 @@ class ModelConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> "ModelConfig":
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - known)
-        if unknown:
-            raise ValueError(f"model config: unknown field(s) {', '.join(unknown)}")
-        return cls(**d)
+        from multipark.io.config_check import build_known
+
+        return build_known(cls, d, "model")

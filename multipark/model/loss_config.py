@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 
 OUTCOME_MODALITIES = ("none", "winner", "non_winner", "all")
 
@@ -51,8 +51,6 @@ class LossConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> "LossConfig":
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - known)
-        if unknown:
-            raise ValueError(f"loss config: unknown field(s) {', '.join(unknown)}")
-        return cls(**d)
+        from multipark.io.config_check import build_known
+
+        return build_known(cls, d, "loss")

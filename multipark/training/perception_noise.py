@@ -18,7 +18,7 @@ training checkpoints save, so resumed runs draw the same noise.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 
 import numpy as np
 import torch
@@ -54,11 +54,9 @@ class NoiseConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> "NoiseConfig":
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - known)
-        if unknown:
-            raise ValueError(f"noise config: unknown field(s) {', '.join(unknown)}")
-        return cls(**d)
+        from multipark.io.config_check import build_known
+
+        return build_known(cls, d, "noise")
 
 
 def connected_blobs(mask: Tensor) -> Tensor:
