@@ -45,3 +45,23 @@ def straight_plan(scene: Scene, length: float = 3.0, step: float = 0.25) -> Plan
 
 def plan_file_dict(scene: Scene) -> dict:
     return PlanFile(planner="test", plans=[straight_plan(scene)]).to_dict()
+
+
+def run_cli(capsys, *argv) -> tuple[int, str, str]:
+    """Run the command line in-process; returns (exit code, stdout, stderr)."""
+    from multipark.cli.main import main
+
+    try:
+        code = main([str(a) for a in argv])
+    except SystemExit as e:  # argparse usage errors
+        code = e.code
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def assert_one_line_error(code: int, err: str) -> str:
+    """A refusal: exit code 2 and exactly one stderr line, no traceback; returns the line."""
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert code == 2, (code, err)
+    assert len(lines) == 1 and "Traceback" not in err, err
+    return lines[0]

@@ -6,24 +6,8 @@ import sys
 
 import pytest
 
-from multipark.cli.main import main
-from tests.helpers import plan_file_dict, scene_dict, simple_scene
-
-
-def run(capsys, *argv):
-    try:
-        code = main(list(argv))
-    except SystemExit as e:  # argparse usage errors
-        code = e.code
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
-def assert_one_line_error(code, err):
-    assert code == 2
-    lines = [ln for ln in err.splitlines() if ln.strip()]
-    assert len(lines) == 1, err
-    assert "Traceback" not in err
+from tests.helpers import assert_one_line_error, plan_file_dict, scene_dict, simple_scene
+from tests.helpers import run_cli as run
 
 
 @pytest.fixture

@@ -11,30 +11,18 @@ import pytest
 import torch
 import yaml
 
-from multipark.cli.main import main
-from tests.helpers import plan_file_dict, scene_dict, simple_scene
+from tests.helpers import assert_one_line_error, plan_file_dict, scene_dict, simple_scene
+from tests.helpers import run_cli as run
 
 TINY_MODEL = {"encoder_channels": [4, 8, 8], "d_model": 16, "n_heads": 2, "n_dec_layers": 1, "ffn_dim": 32}
 TINY_DATASET = {"scenes": 1, "seed": 5, "shard_size": 1, "expert_time_limit": 1.0,
                 "difficulty_mix": {"normal": 1.0}, "type_mix": {"perpendicular": 1.0}}
 
 
-def run(capsys, *argv):
-    try:
-        code = main([str(a) for a in argv])
-    except SystemExit as e:  # argparse usage errors
-        code = e.code
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
 def fails(capsys, *argv) -> str:
     """Run a command that must be refused; returns its one stderr line."""
     code, _, err = run(capsys, *argv)
-    lines = [ln for ln in err.splitlines() if ln.strip()]
-    assert code == 2, (code, err)
-    assert len(lines) == 1 and "Traceback" not in err, err
-    return lines[0]
+    return assert_one_line_error(code, err)
 
 
 @pytest.fixture(autouse=True)
