@@ -158,7 +158,8 @@ def test_trained_checkpoint_plans_with_its_kind(tmp_path):
         from multipark.cli import plan_cmd
         import argparse
         plan_cmd.run(argparse.Namespace(scenes=str(tmp_path / "s.json"), out=str(out), checkpoint=str(final),
-                                        method="multipark", top_k=1, threads=1, no_progress=True))
+                                        method="multipark", top_k=1, selection="safety", threads=1,
+                                        no_progress=True))
 
 
 def test_configs_share_the_multipark_budget():

@@ -87,3 +87,26 @@ def test_esdf_grid_of_a_non_convex_outline():
     notch = torch.tensor([[2.0, 1.6]])
     assert (esdf(inside) < -0.3).all()
     assert float(esdf(notch)) == 0.0
+
+
+def test_endpoint_huber_is_half_square_near_and_linear_far():
+    target = torch.zeros(1, 3)
+    near = torch.tensor([[[0.6, 0.0, 0.0]]])
+    far = torch.tensor([[[3.0, 4.0, 0.0]], [[6.0, 8.0, 0.0]]]).view(1, 2, 3)
+    assert abs(float(endpoint_loss(near, target, 4.0, delta=1.0)) - 0.18) < 1e-6
+    lf = endpoint_loss(far, target, 4.0, delta=1.0)[0]
+    assert torch.allclose(lf, torch.tensor([4.5, 9.5]))  # delta * (e - delta / 2)
+    p = far.clone().requires_grad_(True)
+    endpoint_loss(p, target, 4.0, delta=1.0).sum().backward()
+    assert float(p.grad[..., :2].norm(dim=-1).max()) <= 1.0 + 1e-6  # bounded gradient far away
+
+
+def test_collision_loss_per_pose_is_the_mean_over_driven_waypoints():
+    esdf = EgoESDF(OUTLINE, "analytic")
+    points = torch.tensor([[[3.0, 0.3]]])
+    pmask = torch.ones(1, 1, dtype=torch.bool)
+    wp = _straight_path(0.0)
+    seg = torch.ones(1, 1, 1, dtype=torch.bool)
+    total = collision_loss(esdf, wp, seg, points, pmask)
+    mean = collision_loss(esdf, wp, seg, points, pmask, per_pose=True)
+    assert float(total) > 0.0 and torch.allclose(mean, total / wp.shape[-2])

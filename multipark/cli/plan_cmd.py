@@ -9,6 +9,7 @@ from tqdm import tqdm
 from multipark.cli.args import positive_int
 from multipark.io.atomic import check_writable
 from multipark.io.errors import InputError
+from multipark.planner.selection import SELECTIONS
 
 METHODS = ("multipark", "goalstatus", "onlyreg", "parkinge2e", "parkingmlp", "transfuser",
            "transparking")  # = multipark.model.config.METHODS
@@ -25,8 +26,12 @@ def add_parser(sub) -> None:
     p.add_argument("--checkpoint", help="checkpoint or exported weights (default: the shipped checkpoint)")
     p.add_argument("--method", choices=METHODS,
                    help="planner the checkpoint must hold (default: whatever it holds, see its model config)")
-    p.add_argument("--top-k", type=positive_int, default=2,
-                   help="first-segment branches per gear; 2·K candidates per scene (default: 2)")
+    p.add_argument("--top-k", type=positive_int, default=4,
+                   help="first-segment branches per gear; 2·K candidates per scene (default: 4)")
+    p.add_argument("--selection", choices=SELECTIONS, default="safety",
+                   help="how the path is chosen among the candidates: 'safety' ranks them on the OCC raster "
+                        "the network saw (collision-free, then ending at the target, then score); 'score' "
+                        "takes the network's best-scoring chain (default: safety)")
     p.add_argument("--threads", type=positive_int, default=1, help="torch threads (default: 1)")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(run=run)
@@ -45,13 +50,14 @@ def run(args) -> int:
     torch.set_num_threads(args.threads)
     ckpt = args.checkpoint or DEFAULT_CHECKPOINT
     try:
-        planner = LearnedPlanner(ckpt, top_k=args.top_k)  # InputError: not a usable checkpoint
+        planner = LearnedPlanner(ckpt, top_k=args.top_k, selection=args.selection)  # InputError: not a usable checkpoint
     except FileNotFoundError:
         raise InputError("no such checkpoint", file=str(ckpt)) from None
     if args.method is not None and args.method != planner.name:
         raise InputError(f"the checkpoint holds a {planner.name} model, not {args.method}", file=str(ckpt))
     plans = [planner.plan(s) for s in tqdm(scenes, desc="plan", unit="scene", disable=args.no_progress)]
     write_plans(args.out, PlanFile(planner=planner.name, plans=plans,
-                                   extra={"checkpoint": str(ckpt)}))
+                                   extra={"checkpoint": str(ckpt), "top_k": args.top_k,
+                                                          "selection": args.selection}))
     sys.stdout.write(f"planned {sum(p.ok for p in plans)}/{len(plans)} scenes; wrote {args.out}\n")
     return 0

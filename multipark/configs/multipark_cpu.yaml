@@ -1,8 +1,8 @@
 # MultiPark, default CPU configuration: the one the shipped checkpoint is trained with.
 #   multipark train --config multipark_cpu --out runs/multipark --export multipark/assets/multipark_default.pt
 # builds the default dataset (multipark/configs/dataset_default.yaml) and the validation set when
-# missing, then trains on 2 CPU threads: 2500 steps of teacher forcing at batch 16;
-# argmax finetuning (stage2_steps) is off until it stops degrading the model (see the model card).
+# missing, then trains on 2 CPU threads: 6000 steps of teacher forcing at batch 16,
+# then 300 steps of argmax finetuning (stage 2, outcome losses normalised as in multipark/model/outcome.py).
 # Every field is documented in multipark/training/config.py, multipark/training/data_spec.py,
 # multipark/model/config.py, multipark/model/loss_config.py and multipark/training/perception_noise.py.
 data:
@@ -54,10 +54,12 @@ loss:
   focal_alpha: 0.25
   focal_gamma: 2.0
   imitation_weight: 1.0    # 0: ablation "w/o imitation"
-  outcome_weight: 0.03
+  outcome_weight: 0.02     # with these weights the outcome gradients are about as large as the imitation ones
   w_endpoint: 1.0          # 0: ablation "w/o endpoint"
-  w_collision: 1.0
+  w_collision: 5.0
   endpoint_heading_weight: 4.0
+  endpoint_delta: 1.0      # Huber endpoint loss; null: the literal squared error (multipark/model/outcome.py)
+  collision_per_pose: true # collision loss per driven waypoint; false: the literal sum
   outcome_modalities: all  # none | winner | non_winner | all
   rollout_top_k: 3         # 15 = every non-padding query (the paper's "all modalities")
   esdf_mode: grid
@@ -76,8 +78,8 @@ device: cpu
 num_threads: 2
 batch_size: 16
 num_workers: 0
-stage1_steps: 2500
-stage2_steps: 0            # off by default: 300 steps lowered success (multipark/assets/MODEL_CARD.md); 0 = ablation "w/o argmax finetuning"
+stage1_steps: 6000
+stage2_steps: 300          # 0 = ablation "w/o argmax finetuning"
 lr: 0.0005
 stage2_lr: 0.0001
 min_lr_ratio: 0.05

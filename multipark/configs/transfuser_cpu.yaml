@@ -56,10 +56,12 @@ loss:
   focal_alpha: 0.25
   focal_gamma: 2.0
   imitation_weight: 1.0    # 0: ablation "w/o imitation"
-  outcome_weight: 0.03
+  outcome_weight: 0.02     # with these weights the outcome gradients are about as large as the imitation ones
   w_endpoint: 1.0          # 0: ablation "w/o endpoint"
-  w_collision: 1.0
+  w_collision: 5.0
   endpoint_heading_weight: 4.0
+  endpoint_delta: 1.0      # Huber endpoint loss; null: the literal squared error (multipark/model/outcome.py)
+  collision_per_pose: true # collision loss per driven waypoint; false: the literal sum
   outcome_modalities: all  # none | winner | non_winner | all
   rollout_top_k: 3         # 15 = every non-padding query (the paper's "all modalities")
   esdf_mode: grid
@@ -78,8 +80,8 @@ device: cpu
 num_threads: 2
 batch_size: 16
 num_workers: 0
-stage1_steps: 2500
-stage2_steps: 0            # 0: ablation "w/o argmax finetuning"
+stage1_steps: 6000
+stage2_steps: 300          # 0: ablation "w/o argmax finetuning"
 lr: 0.0005
 stage2_lr: 0.0001
 min_lr_ratio: 0.05

@@ -140,11 +140,12 @@ class MultiParkCriterion(nn.Module):
         out = {}
         if self.cfg.w_endpoint > 0.0:
             end = endpoint_loss(rollout["final_pose"], batch["target_pose"].to(rollout["final_pose"].dtype),
-                                self.cfg.endpoint_heading_weight)
+                                self.cfg.endpoint_heading_weight, self.cfg.endpoint_delta)
             out["loss_endpoint"] = _masked_mean(end, select)
         if self.cfg.w_collision > 0.0:
             col = collision_loss(self.esdf, rollout["waypoints"], rollout["segment_mask"],
-                                 batch["obstacle_points"].to(rollout["waypoints"].dtype), batch["obstacle_mask"])
+                                 batch["obstacle_points"].to(rollout["waypoints"].dtype), batch["obstacle_mask"],
+                                 self.cfg.collision_per_pose)
             out["loss_collision"] = _masked_mean(col, select)
         return out
 

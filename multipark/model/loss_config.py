@@ -27,10 +27,12 @@ class LossConfig:
     focal_gamma: float = 2.0  # focal loss: focusing exponent
     # --- argmax finetuning (paper Eq. 8)
     imitation_weight: float = 1.0  # λ_i on the imitation terms in stage 2; 0 = ablation "w/o imitation"
-    outcome_weight: float = 0.03  # λ_o on the outcome terms (endpoint losses are m², much larger than imitation)
+    outcome_weight: float = 0.02  # λ_o on the outcome terms (their gradients run through every rollout segment)
     w_endpoint: float = 1.0  # target-centric endpoint loss; 0 = ablation "w/o endpoint"
-    w_collision: float = 1.0  # EC-ESDF collision loss Σ d_i²
+    w_collision: float = 5.0  # EC-ESDF collision loss Σ d_i²
     endpoint_heading_weight: float = 4.0  # endpoint loss = x_t² + y_t² + this · 2(1 - cos ψ_t)
+    endpoint_delta: float | None = 1.0  # Huber transition of the endpoint loss [m]; null = literal ‖p_t‖² (outcome.py)
+    collision_per_pose: bool = True  # collision loss averaged over the driven waypoints; false = literal sum
     outcome_modalities: str = "all"  # rollouts under the outcome loss: none | winner | non_winner | all
     # ("none": stage 2 keeps only the imitation terms, i.e. more teacher forcing at the stage-2 learning rate)
     rollout_top_k: int = 15  # first-segment queries per gear that start a rollout in stage 2 (15 = all)

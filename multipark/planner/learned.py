@@ -13,6 +13,7 @@ from multipark.bev.raster import BEVExtentWarning
 from multipark.data.features import bev_config_of, build_features
 from multipark.geometry.se2 import compose
 from multipark.plan import Candidate, Path as PlanPath, Plan, Segment
+from multipark.planner.selection import SELECTIONS, CandidateSelector, SelectionConfig
 from multipark.scenes.model import Scene
 
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent.parent / "assets" / "multipark_default.pt"
@@ -28,15 +29,29 @@ def _to_world(start: np.ndarray, cand: Candidate) -> Candidate:
 class LearnedPlanner:
     """MultiPark (or a baseline of multipark.model.baselines: whatever the checkpoint holds) from a checkpoint.
 
+    The plan's ``path`` is the candidate chosen by ``selection``:
+
+    - ``"safety"`` (default; the paper's onboard step): candidates ranked by
+      :class:`~multipark.planner.selection.CandidateSelector` on the OCC raster the network saw —
+      collision-free first, then those that end at the target, then the model's score;
+    - ``"score"``: the network's own order (its highest-scoring chain), nothing checked.
+
+    The other candidates follow in the same order.
+
     Args:
         checkpoint: a training checkpoint or an exported weights file; ``None`` = the shipped default.
         top_k: first-segment branches per gear (``2·top_k`` candidates per scene).
         device: torch device.
+        selection: ``"safety"`` or ``"score"``.
+        selection_config: thresholds of the safety ranking.
     """
 
-    def __init__(self, checkpoint: str | Path | None = None, top_k: int = 2, device: str = "cpu"):
+    def __init__(self, checkpoint: str | Path | None = None, top_k: int = 4, device: str = "cpu",
+                 selection: str = "safety", selection_config: SelectionConfig = SelectionConfig()):
         from multipark.training.checkpoint import load_model
 
+        if selection not in SELECTIONS:
+            raise ValueError(f"selection must be one of {SELECTIONS}, got {selection!r}")
         path = Path(checkpoint) if checkpoint is not None else DEFAULT_CHECKPOINT
         self.model, self.config = load_model(path, device=device)
         self.name = self.config.model.method
@@ -44,6 +59,8 @@ class LearnedPlanner:
         self.top_k = top_k
         self.device = torch.device(device)
         self.bev = bev_config_of(self.config.model)
+        self.selection = selection
+        self.selection_config = selection_config
 
     def _features(self, scene: Scene) -> dict[str, torch.Tensor]:
         with warnings.catch_warnings():
@@ -52,23 +69,33 @@ class LearnedPlanner:
         return {k: torch.from_numpy(f[k]).unsqueeze(0).to(self.device) for k in ("bev", "target_pose")}
 
     @torch.no_grad()
-    def network(self, scenes: list[Scene]) -> dict[str, torch.Tensor]:
-        """The raw :meth:`MultiPark.generate` output for a batch of scenes."""
-        feats = [self._features(s) for s in scenes]
+    def network(self, scenes: list[Scene], feats: list[dict[str, torch.Tensor]] | None = None) -> dict[str, torch.Tensor]:
+        """The raw :meth:`MultiPark.generate` output for a batch of scenes (``feats``: their features, if built)."""
+        feats = [self._features(s) for s in scenes] if feats is None else feats
         bev = torch.cat([f["bev"] for f in feats])
         target = torch.cat([f["target_pose"] for f in feats])
         return self.model.generate(bev, target, top_k=self.top_k)
+
+    def _order(self, cands: list[Candidate], feats: dict[str, torch.Tensor]) -> list[Candidate]:
+        """``cands`` (ego frame) in the order of ``self.selection``."""
+        if self.selection == "score" or len(cands) < 2:
+            return cands
+        occ = feats["bev"][0, 0].cpu().numpy()
+        selector = CandidateSelector(occ, self.bev, self.config.get_vehicle(), self.selection_config)
+        order, _ = selector.rank(cands, feats["target_pose"][0].cpu().numpy())
+        return [cands[i] for i in order]
 
     def plan_batch(self, scenes: list[Scene]) -> list[Plan]:
         """Plans for ``scenes`` in one batched rollout; ``time_ms`` is the batch time per scene."""
         from multipark.model.paths import rollout_paths
 
         t0 = time.perf_counter()
-        out = self.network(scenes)
+        feats = [self._features(s) for s in scenes]
+        out = self.network(scenes, feats)
         plans = []
         for b, scene in enumerate(scenes):
-            cands = [_to_world(np.asarray(scene.start, dtype=float), c) for c in rollout_paths(out, b)]
-            cands = [c for c in cands if c.path.segments]
+            cands = self._order([c for c in rollout_paths(out, b) if c.path.segments], feats[b])
+            cands = [_to_world(np.asarray(scene.start, dtype=float), c) for c in cands]
             if not cands:
                 plans.append(Plan(scene_id=scene.id, ok=False, error="the model predicted no segment"))
                 continue

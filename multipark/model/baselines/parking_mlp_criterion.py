@@ -41,11 +41,11 @@ class ParkingMLPCriterion(PathCriterion):
                       "non_winner": ~is_winner}[self.cfg.outcome_modalities]
             if self.cfg.w_endpoint > 0.0:
                 end = endpoint_loss(poses[:, :, -1], batch["target_pose"].to(poses.dtype),
-                                    self.cfg.endpoint_heading_weight)
+                                    self.cfg.endpoint_heading_weight, self.cfg.endpoint_delta)
                 losses["loss_endpoint"] = _masked_mean(end, select)
             if self.cfg.w_collision > 0.0:
                 mask = torch.ones(poses.shape[:2] + (1,), dtype=torch.bool, device=poses.device)
                 col = collision_loss(self.esdf, poses.unsqueeze(2), mask, batch["obstacle_points"].to(poses.dtype),
-                                     batch["obstacle_mask"])
+                                     batch["obstacle_mask"], self.cfg.collision_per_pose)
                 losses["loss_collision"] = _masked_mean(col, select)
         return losses
