@@ -47,7 +47,7 @@ def score(planner: LearnedPlanner, scenes, name: str, out: Path) -> dict:
 
 
 def time_network(planner: LearnedPlanner, scenes, repeats: int = 1) -> list[float]:
-    feats = [planner._features(s) for s in scenes]
+    feats = [planner.features(s) for s in scenes]
     times = []
     with torch.no_grad():
         for f in feats:

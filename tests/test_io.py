@@ -185,3 +185,15 @@ def test_random_bytes_refused_cleanly(tmp_path_factory, blob):
 def test_scene_from_dict_rejects_non_objects():
     with pytest.raises(InputError):
         scene_from_dict([1, 2, 3])
+
+
+def test_atomic_writes_get_the_usual_file_permissions(tmp_path):
+    import os
+    import stat
+
+    from multipark.io.atomic import write_bytes_atomic
+
+    write_bytes_atomic(tmp_path / "a.bin", b"x")
+    mask = os.umask(0o022)
+    os.umask(mask)
+    assert stat.S_IMODE((tmp_path / "a.bin").stat().st_mode) == 0o666 & ~mask

@@ -62,7 +62,8 @@ class LearnedPlanner:
         self.selection = selection
         self.selection_config = selection_config
 
-    def _features(self, scene: Scene) -> dict[str, torch.Tensor]:
+    def features(self, scene: Scene) -> dict[str, torch.Tensor]:
+        """The network inputs of one scene from its start: ``bev`` ``(1, 3, H, W)``, ``target_pose`` ``(1, 3)``."""
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", BEVExtentWarning)
             f = build_features(scene, None, self.bev, max_points=1)
@@ -71,7 +72,7 @@ class LearnedPlanner:
     @torch.no_grad()
     def network(self, scenes: list[Scene], feats: list[dict[str, torch.Tensor]] | None = None) -> dict[str, torch.Tensor]:
         """The raw :meth:`MultiPark.generate` output for a batch of scenes (``feats``: their features, if built)."""
-        feats = [self._features(s) for s in scenes] if feats is None else feats
+        feats = [self.features(s) for s in scenes] if feats is None else feats
         bev = torch.cat([f["bev"] for f in feats])
         target = torch.cat([f["target_pose"] for f in feats])
         return self.model.generate(bev, target, top_k=self.top_k)
@@ -90,7 +91,7 @@ class LearnedPlanner:
         from multipark.model.paths import rollout_paths
 
         t0 = time.perf_counter()
-        feats = [self._features(s) for s in scenes]
+        feats = [self.features(s) for s in scenes]
         out = self.network(scenes, feats)
         plans = []
         for b, scene in enumerate(scenes):

@@ -1,0 +1,70 @@
+"""The figure of Table I: the same scenes (one per test set) planned by each of its methods."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from multipark.benchmark.eval_sets import EvalSet
+from multipark.benchmark.layout import Layout
+from multipark.benchmark.runner import plans_fresh
+from multipark.benchmark.runs import Run
+from multipark.benchmark.spec import EXPERT, BenchmarkSpec
+from multipark.io.atomic import read_json, write_json_atomic
+from multipark.io.plan_io import plan_from_dict
+from multipark.plan import Plan
+
+
+def _plan_of(layout: Layout, spec: BenchmarkSpec, run: str, es: EvalSet, scene_id: str) -> Plan | None:
+    """The up-to-date plan of ``run`` for one scene of ``es`` (``None`` when there is none yet)."""
+    if not plans_fresh(layout, spec, run, es):
+        return None
+    for p in read_json(layout.plans(run, es.name))["plans"]:
+        if p["scene_id"] == scene_id:
+            return plan_from_dict(p)
+    return None
+
+
+def _outcome(layout: Layout, run: str, es: EvalSet, scene_id: str) -> str:
+    """``success`` / ``failure`` from the scene's metrics row, or ``""`` when not scored."""
+    path = layout.metrics(run, es.name)
+    if not path.exists():
+        return ""
+    for row in read_json(path)["scenes"]:
+        if row["scene_id"] == scene_id:
+            return "success" if row["success"] else "failure"
+    return ""
+
+
+def draw_methods(layout: Layout, spec: BenchmarkSpec, runs: dict[str, Run], sets: dict[str, EvalSet]) -> Path | None:
+    """Write ``OUT/figures/methods.png``: a row per method (Table I's rows), a column per test set.
+
+    The scene drawn is ``spec.figure.index`` of each set. A method without an up-to-date plan is
+    drawn as the bare scene, titled "pending". The picture is redrawn only when what it shows
+    changed (its cells are kept beside it in ``methods.json``). Returns the path, or ``None``
+    when no test set holds that scene.
+    """
+    index, rows = spec.figure.index, spec.tables["I"].rows
+    columns = [(es, es.scenes[index]) for es in sets.values() if index < len(es.scenes)]
+    if not columns:
+        return None
+    scenes, plans, titles, cells = [], [], [], []
+    for label, name in rows.items():
+        folder = name if name == EXPERT else runs[name].name
+        for es, scene in columns:
+            plan = _plan_of(layout, spec, folder, es, scene.id)
+            state = "pending" if plan is None else _outcome(layout, folder, es, scene.id)
+            scenes.append(scene)
+            plans.append(plan)
+            titles.append(f"{label} · {es.name}" + (f" · {state}" if state else ""))
+            stamp = layout.plans(folder, es.name).stat().st_mtime_ns if plan is not None else None
+            cells.append([label, folder, es.name, scene.id, stamp, state])
+    path = layout.figure()
+    record = path.with_suffix(".json")
+    if path.exists() and record.exists() and read_json(record) == {"cells": cells}:
+        return path
+    from multipark.viz.scene_plot import save_scene_grid_png  # matplotlib: imported only to draw
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    save_scene_grid_png(path, scenes, plans, cols=len(columns), titles=titles, dpi=80)
+    write_json_atomic(record, {"cells": cells})
+    return path

@@ -1,0 +1,178 @@
+"""One benchmark call, top to bottom: which runs the tables need, then train, plan, score, time, write.
+
+Each run is trained and then planned and scored before the next starts, and the tables and
+``results.md`` are rewritten after each, so a long benchmark shows its results as they come
+and a killed one resumes where it stopped (see :mod:`multipark.benchmark.runner`).
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+from multipark.benchmark.eval_sets import EvalSet, load_eval_sets
+from multipark.benchmark.figure import draw_methods
+from multipark.benchmark.layout import Layout
+from multipark.benchmark.report import DataFacts, render
+from multipark.benchmark.runner import Runner
+from multipark.benchmark.runs import Run, check_run_folder, resolve_runs
+from multipark.benchmark.spec import EXPERT, TABLE_IDS, BenchmarkSpec
+from multipark.benchmark.tables import Table, build_tables
+from multipark.benchmark.timing import measure, timing_fresh
+from multipark.dataset.splits import SUITE_DIFFICULTIES
+from multipark.io.atomic import read_json, write_bytes_atomic
+from multipark.io.errors import InputError
+
+
+@dataclass(frozen=True)
+class Options:
+    """What one call does."""
+
+    out: Path  # output folder
+    command: str  # the command line, for results.md
+    tables: tuple[str, ...] | None = None  # tables to make (None: every table of the spec)
+    runs: tuple[str, ...] | None = None  # spec run names to work on (None: every run the tables need)
+    train: bool = True  # train runs that are not done
+    evaluate: bool = True  # plan, score, time and write the outputs (False: --train-only)
+    threads: int | None = None  # torch threads for training and planning
+    docs: Path | None = None  # also write results.md here (the figure beside it)
+    progress: bool = True
+
+
+def check_options(spec: BenchmarkSpec, runs: dict[str, Run], options: Options) -> tuple[list[str], list[Run], bool]:
+    """The tables, the runs (owners, spec order) and whether the expert is needed.
+
+    Raises:
+        InputError: an unknown table or run name.
+    """
+    tables = list(options.tables) if options.tables else list(spec.tables)
+    for t in tables:
+        if t not in TABLE_IDS:
+            raise InputError(f"--tables: unknown table {t!r} (known: {', '.join(TABLE_IDS)})")
+        if t not in spec.tables:
+            raise InputError(f"table {t} is not in the spec (it has {', '.join(spec.tables)})", file=spec.path)
+    wanted = [name for t in tables for name in spec.tables[t].rows.values()]
+    if options.runs is not None:
+        known = [EXPERT, *runs]
+        for name in options.runs:
+            if name not in known:
+                raise InputError(f"--runs: unknown run {name!r} (known: {', '.join(known)})")
+        wanted = [n for n in wanted if n in options.runs]
+    owners = list(dict.fromkeys(runs[n] for n in wanted if n != EXPERT))
+    return tables, owners, EXPERT in wanted
+
+
+class Benchmark:
+    """The state of one call: spec, resolved runs, output folder, test sets."""
+
+    def __init__(self, spec: BenchmarkSpec, options: Options):
+        self.spec = spec
+        self.options = options
+        self.runs = resolve_runs(spec)
+        self.tables, self.todo, self.expert = check_options(spec, self.runs, options)
+        self.layout = Layout(Path(options.out))
+        self.runner = Runner(spec, self.layout, threads=options.threads, progress=options.progress)
+        self.sets: dict[str, EvalSet] = {}
+        self.notes: list[str] = []
+        self.facts = DataFacts()
+        for run in self.all_runs():  # before any work: no table may show a run trained from another config
+            check_run_folder(run, self.layout.run_dir(run.name))
+
+    def all_runs(self) -> list[Run]:
+        """Every run the spec's tables name (owners, spec order), for the report."""
+        names = [n for t in self.spec.tables.values() for n in t.rows.values() if n != EXPERT]
+        return list(dict.fromkeys(self.runs[n] for n in names))
+
+    def run(self) -> dict[str, Table]:
+        """Do the call's work; returns every table of the spec as it stands (none with ``evaluate=False``)."""
+        o = self.options
+        if o.evaluate:
+            self.sets, self.notes = load_eval_sets(self.spec)
+            if self.expert:
+                self.runner.evaluate_expert(self.sets)
+        tables: dict[str, Table] = {}
+        for i, run in enumerate(self.todo, 1):
+            also = f" (also {', '.join(run.names[1:])})" if len(run.names) > 1 else ""
+            sys.stdout.write(f"benchmark: [{i}/{len(self.todo)}] {run.name}{also}: {run.method}, "
+                             f"{run.config.stage1_steps} + {run.config.stage2_steps} steps\n")
+            if o.train:
+                self.runner.train(run)
+            if o.evaluate and self.layout.checkpoint(run.name).exists():
+                self.runner.evaluate_run(run, self.sets)
+                tables = self.write_outputs(figure=False)
+            elif o.evaluate:
+                sys.stdout.write(f"benchmark: {run.name} is not trained yet; its cells stay pending\n")
+        if o.evaluate:
+            tables = self.write_outputs(figure=True)
+        return tables
+
+    # ------------------------------------------------------------------ timing
+    def timing(self) -> tuple[dict | None, list[str]]:
+        """Table II's record (measured now when stale, every model is trained and Table II is asked for), or
+        ``None`` and what is missing."""
+        if "II" not in self.spec.tables:
+            return None, []
+        rows = self.spec.tables["II"].rows
+        ckpts = {self.runs[n].name: self.layout.checkpoint(self.runs[n].name) for n in rows.values()}
+        missing = [f"{name} (not trained)" for name, p in ckpts.items() if not p.exists()]
+        if missing:
+            return None, missing
+        n = self.spec.timing.scenes
+        scenes = [s for d in SUITE_DIFFICULTIES for s in self.sets[d].scenes[:n]]
+        path = self.layout.timing()
+        if not timing_fresh(path, self.spec, ckpts, scenes):
+            if "II" not in self.tables:
+                return None, ["timing not measured for these checkpoints (run with --tables II)"]
+            sys.stdout.write(f"benchmark: timing {len(ckpts)} models on {len(scenes)} scenes (Table II)\n")
+            return measure(path, self.spec, ckpts, scenes, self.options.progress), []
+        return read_json(path), []
+
+    # ------------------------------------------------------------------ outputs
+    def write_outputs(self, figure: bool) -> dict[str, Table]:
+        """Every table of the spec (complete ones to files, stale files of pending ones removed), the figure (when
+        Table I is asked for), results.md and the docs copy."""
+        record, pending = self.timing()
+        tables = build_tables(self.spec, self.runs, self.layout, self.sets, list(self.spec.tables), record, pending)
+        for t in tables.values():
+            for ext, text in (("md", t.markdown), ("csv", t.csv)):
+                path = self.layout.table(t.id, ext)
+                if t.complete:
+                    path.parent.mkdir(parents=True, exist_ok=True)
+                    write_bytes_atomic(path, text().encode("utf-8"))
+                else:
+                    path.unlink(missing_ok=True)
+        fig = self.layout.figure()
+        if figure and "I" in self.tables:
+            draw_methods(self.layout, self.spec, self.runs, self.sets)
+        self._write_results(tables, self.layout.results(), "figures/methods.png" if fig.exists() else None)
+        if self.options.docs is not None and figure:
+            self._write_docs(tables, fig)
+        return tables
+
+    def _render(self, tables: dict[str, Table], figure: str | None) -> str:
+        return render(command=self.options.command, spec=self.spec, runs=self.all_runs(), layout=self.layout,
+                      sets=self.sets, notes=self.notes, tables=tables, figure=figure, facts=self.facts,
+                      threads=self.options.threads)
+
+    def _write_results(self, tables: dict[str, Table], path: Path, figure: str | None) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_bytes_atomic(path, self._render(tables, figure).encode("utf-8"))
+
+    def _write_docs(self, tables: dict[str, Table], fig: Path) -> None:
+        """``--docs PATH``: results.md there, the figure as ``PATH-without-suffix/methods.png``."""
+        docs = self.options.docs
+        link = None
+        if fig.exists():
+            target = docs.with_suffix("") / "methods.png"
+            target.parent.mkdir(parents=True, exist_ok=True)
+            write_bytes_atomic(target, fig.read_bytes())
+            link = f"{target.parent.name}/{target.name}"
+        self._write_results(tables, docs, link)
+        sys.stdout.write(f"benchmark: wrote {docs}\n")
+
+
+def run_benchmark(spec: BenchmarkSpec, options: Options) -> dict[str, Table]:
+    """Run one benchmark call (see :class:`Options`); returns the tables built."""
+    return Benchmark(spec, options).run()
+

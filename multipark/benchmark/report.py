@@ -1,0 +1,190 @@
+"""``results.md``: the command, the machine, the data, the seeds, the budget, the tables and the figure."""
+
+from __future__ import annotations
+
+import csv
+import os
+import platform
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+
+from multipark.benchmark.eval_sets import EvalSet
+from multipark.benchmark.layout import Layout
+from multipark.benchmark.runs import Run
+from multipark.benchmark.spec import BenchmarkSpec
+from multipark.benchmark.tables import Table
+from multipark.dataset.splits import TEST_SEED, VAL_SEED
+from multipark.io.errors import InputError
+
+
+def shown_path(path: str | Path) -> str:
+    """A path as the report shows it: a packaged file as ``multipark/...``, else relative to the working
+    directory where it lies below it."""
+    import multipark
+
+    p = Path(path).resolve()
+    for base, prefix in ((Path(multipark.__file__).resolve().parent, "multipark/"), (Path.cwd().resolve(), "")):
+        try:
+            return prefix + str(p.relative_to(base))
+        except ValueError:
+            continue
+    return str(path)
+
+
+def cpu_model() -> str:
+    """The CPU model name from ``/proc/cpuinfo`` (else what ``platform`` knows)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.lower().startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def machine_facts(train_threads: list[int], plan_threads: int) -> list[str]:
+    """CPU, cores, software, and the torch threads of this call."""
+    train = ", ".join(str(t) if t else "torch's default" for t in sorted(set(train_threads))) or "–"
+    return [f"CPU: {cpu_model()}, {os.cpu_count()} logical cores",
+            f"torch {torch.__version__}, Python {platform.python_version()}, {platform.platform()}",
+            f"torch threads: training {train}, planning {plan_threads}, Table II timing 1"]
+
+
+def training_seconds(run_dir: Path) -> float | None:
+    """Seconds of optimizer steps logged in ``train.csv`` (each row's ``sec_per_step`` times its steps)."""
+    path = run_dir / "train.csv"
+    if not path.exists():
+        return None
+    with path.open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    total, prev = 0.0, 0
+    for r in rows:
+        step = int(float(r["step"]))
+        total += float(r["sec_per_step"]) * (step - prev)
+        prev = step
+    return total
+
+
+def last_logged_step(run_dir: Path) -> int:
+    """The last step in ``train.csv`` (0 when none)."""
+    path = run_dir / "train.csv"
+    if not path.exists():
+        return 0
+    with path.open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    return int(float(rows[-1]["step"])) if rows else 0
+
+
+@dataclass
+class DataFacts:
+    """Dataset statistics, read once per call for every dataset that is complete."""
+
+    _cache: dict[str, dict] = field(default_factory=dict)
+
+    def stats(self, root: str) -> dict | None:
+        from multipark.dataset.stats import dataset_stats
+
+        if root in self._cache:
+            return self._cache[root]
+        try:
+            s = dataset_stats(root)
+        except InputError:
+            return None
+        s["seed"] = _dataset_seed(root)
+        if s["shards"] == s["of_shards"]:
+            self._cache[root] = s
+        return s
+
+
+def _dataset_seed(root: str) -> int | None:
+    from multipark.dataset.shards import read_manifest
+
+    try:
+        return read_manifest(root).seed
+    except InputError:
+        return None
+
+
+def _data_lines(runs: list[Run], facts: DataFacts) -> list[str]:
+    lines = []
+    for label, key in (("training", "train_dir"), ("validation", "val_dir")):
+        for root in dict.fromkeys(getattr(r.config.data, key) for r in runs):
+            if key == "val_dir" and all(r.config.data.val_scenes == 0 for r in runs if r.config.data.val_dir == root):
+                continue
+            s = facts.stats(root)
+            if s is None:
+                lines.append(f"- {label} data `{root}`: not built yet")
+                continue
+            part = "" if s["shards"] == s["of_shards"] else f" ({s['shards']} of {s['of_shards']} shards so far)"
+            lines.append(f"- {label} data `{root}`{part}: {s['scenes']} scenes (seed {s['seed']}), {s['solved']} "
+                         f"solved by the expert, {s['dropped']} dropped; {s['samples']} samples (full "
+                         f"{s['kinds']['full']}, gear-shift starts {s['kinds']['shift']}, along-path starts "
+                         f"{s['kinds']['along']})")
+    return lines
+
+
+def _budget_lines(spec: BenchmarkSpec, runs: list[Run], layout: Layout) -> list[str]:
+    b = spec.budget
+    lines = [f"Every run trains {b.stage1_steps} teacher-forcing steps, then {b.stage2_steps} argmax-finetuning steps "
+             f"if its method has a stage 2 ({', '.join(b.stage2_methods)})"
+             + (f"; a run without a stage 2 trains {b.stage1_steps + b.stage2_steps} steps of stage 1, so every run "
+                "takes the same number of optimizer steps" if b.equal_steps else "")
+             + ". Overrides in the spec come before the budget only where they set a step count.", "",
+             "| run | also | method | base config | overrides | stage 1 | stage 2 | batch | status | training (min) |",
+             "|---|---|---|---|---|---:|---:|---:|---|---:|"]
+    for r in runs:
+        c = r.config
+        folder = layout.run_dir(r.name)
+        if layout.checkpoint(r.name).exists():
+            status = "done"
+        else:
+            step = last_logged_step(folder)
+            status = f"step {step} of {c.total_steps}" if step else "not started"
+        sec = training_seconds(folder)
+        over = ", ".join(f"`{k}: {v}`" for k, v in r.overrides.items()) or "–"
+        lines.append(f"| `{r.name}` | {', '.join(f'`{n}`' for n in r.names[1:]) or '–'} | {r.method} | `{r.base}` | "
+                     f"{over} | {c.stage1_steps} | {c.stage2_steps} | {c.batch_size} | {status} | "
+                     f"{'–' if sec is None else f'{sec / 60:.1f}'} |")
+    return lines
+
+
+def render(*, command: str, spec: BenchmarkSpec, runs: list[Run], layout: Layout, sets: dict[str, EvalSet],
+           notes: list[str], tables: dict[str, Table], figure: str | None, facts: DataFacts,
+           threads: int | None) -> str:
+    """The Markdown of ``results.md``; ``figure`` is the picture's link relative to the file (``None``: pending)."""
+    lines = ["# Benchmark results: the paper's Tables I–V on our data", "",
+             "Written by `multipark benchmark`; regenerate it, never edit it by hand.", "",
+             "## Command", "", "```bash", command, "```", "",
+             f"Spec: `{shown_path(spec.path)}`. Output folder: `{layout.root}`.", "",
+             "## Machine", ""]
+    lines += [f"- {x}" for x in machine_facts([threads or r.config.num_threads for r in runs], threads or 1)]
+    lines += ["", "## Data", ""] + _data_lines(runs, facts)
+    for es in sets.values():
+        lines.append(f"- test set `{es.name}`: `{es.file}`, the first {len(es.scenes)} of {es.total} scenes")
+    lines += [f"- {n}" for n in notes]
+    lines += ["", "## Seeds", "",
+              f"- training seed {spec.seed} for every run (model init, batch order, perception noise, dropout)",
+              f"- training dataset: the seed of its recipe (above); validation scenes seed {VAL_SEED}; "
+              f"fixed test suites seed {TEST_SEED} (never trained on)",
+              "", "## Budget", ""] + _budget_lines(spec, runs, layout)
+    p = spec.planner
+    lines += ["", f"Planning: the learned planners with top_k {p.top_k} ({2 * p.top_k} candidates per scene), "
+                  f"candidate selection {p.selection or 'as the planner defaults'}; the expert with "
+                  f"{spec.expert.time_limit:g} s per scene."]
+    lines += ["", "## Tables", ""]
+    for t in tables.values():
+        if t.complete:
+            lines += [t.markdown("###").rstrip(), ""]
+        else:
+            lines += [f"### Table {t.id}: {t.title}", "", f"Pending; missing: {', '.join(t.missing)}.", ""]
+    lines += ["## Figure", ""]
+    shown = [es.scenes[spec.figure.index].id for es in sets.values() if spec.figure.index < len(es.scenes)]
+    if figure:
+        lines += [f"Scene {spec.figure.index} of each test set ({', '.join(f'`{i}`' for i in shown)}) planned by "
+                  "every method of Table I, a row per method: selected path thick, candidates thin; forward blue, "
+                  "backward red; the start footprint black, the target slot green.", "", f"![methods]({figure})", ""]
+    else:
+        lines += ["Pending.", ""]
+    return "\n".join(lines)

@@ -1,0 +1,185 @@
+"""Train, plan and score each benchmark run, skipping whatever is already done.
+
+- Training goes through the training API with ``resume=True`` into ``OUT/runs/NAME``: a killed
+  benchmark continues from the run's last checkpoint. A run whose ``final.pt`` exists is done.
+- Plans (``OUT/plans/NAME/SET.json``) are redone only when missing, older than the checkpoint
+  or the scene file, or made for other scenes; scores (``OUT/metrics/NAME/SET.json``) only when
+  missing, older than their plans, or for other scenes. Every file is written atomically.
+"""
+
+from __future__ import annotations
+
+import copy
+import sys
+from pathlib import Path
+
+import torch
+from tqdm import tqdm
+
+from multipark.benchmark.eval_sets import EvalSet
+from multipark.benchmark.layout import Layout, is_newer
+from multipark.benchmark.runs import Run, check_run_folder, run_folder_record
+from multipark.benchmark.spec import EXPERT, BenchmarkSpec
+from multipark.io.atomic import check_folder_writable, read_json, write_json_atomic
+from multipark.io.errors import InputError
+
+
+def plan_settings(spec: BenchmarkSpec, run: str) -> dict:
+    """The planner settings a plan file of ``run`` must have been made with (kept in the file)."""
+    if run == EXPERT:
+        return {"time_limit": spec.expert.time_limit}
+    return {"top_k": spec.planner.top_k, "selection": spec.planner.selection}
+
+
+def _read(path: Path) -> dict | None:
+    try:
+        obj = read_json(path)
+    except InputError:
+        return None
+    return obj if isinstance(obj, dict) else None
+
+
+def _ids(rows) -> list | None:
+    try:
+        return [r["scene_id"] for r in rows]
+    except (TypeError, KeyError):
+        return None
+
+
+def plans_fresh(layout: Layout, spec: BenchmarkSpec, run: str, es: EvalSet) -> bool:
+    """The plan file of ``run`` on ``es`` is up to date: newer than the checkpoint and the scene file, for the
+    same scenes, made with the spec's planner settings."""
+    path = layout.plans(run, es.name)
+    sources = [es.file] + ([] if run == EXPERT else [layout.checkpoint(run)])
+    if not all(p.exists() for p in sources) or not is_newer(path, *sources):
+        return False
+    obj = _read(path)
+    return (obj is not None and _ids(obj.get("plans")) == [s.id for s in es.scenes]
+            and (obj.get("benchmark") or {}).get("settings") == plan_settings(spec, run))
+
+
+def metrics_fresh(layout: Layout, spec: BenchmarkSpec, run: str, es: EvalSet) -> bool:
+    """The metrics file of ``run`` on ``es`` is up to date: fresh plans, newer than them, the same scenes."""
+    path = layout.metrics(run, es.name)
+    if not (plans_fresh(layout, spec, run, es) and is_newer(path, layout.plans(run, es.name))):
+        return False
+    obj = _read(path)
+    return obj is not None and _ids(obj.get("scenes")) == [s.id for s in es.scenes]
+
+
+def make_planner(spec: BenchmarkSpec, checkpoint: Path):
+    """The learned planner of a checkpoint with the spec's settings (``selection`` only when the spec names one)."""
+    from multipark.planner.learned import LearnedPlanner
+
+    p = spec.planner
+    return LearnedPlanner(checkpoint, top_k=p.top_k, **({} if p.selection is None else {"selection": p.selection}))
+
+
+class Runner:
+    """Does the work of one benchmark call.
+
+    Args:
+        spec: the benchmark spec.
+        layout: the output folder.
+        threads: torch threads for training and planning (``None``: the run config's for training, 1 for planning).
+        progress: show progress bars.
+    """
+
+    def __init__(self, spec: BenchmarkSpec, layout: Layout, threads: int | None = None, progress: bool = True):
+        self.spec = spec
+        self.layout = layout
+        self.threads = threads
+        self.progress = progress
+        self._data: dict[str, tuple] = {}  # opened datasets of this call, by their data section and shapes
+
+    # ------------------------------------------------------------------ training
+    def train(self, run: Run) -> Path | None:
+        """Train ``run`` to its end (resuming), unless it is done; returns ``final.pt`` (``None`` if unfinished)."""
+        from multipark.cli.train_cmd import check_resume
+        from multipark.training.train_loop import train
+
+        folder = self.layout.run_dir(run.name)
+        check_run_folder(run, folder)
+        final = self.layout.checkpoint(run.name)
+        if final.exists():
+            return final
+        config = copy.deepcopy(run.config)
+        config.progress = self.progress
+        if self.threads:
+            config.num_threads = self.threads  # speed only
+        check_folder_writable(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        write_json_atomic(folder / "benchmark.json", run_folder_record(run), indent=1)
+        check_resume(config, folder)
+        train_set, val_set = self._datasets(config)
+        if len(train_set) < config.batch_size:
+            raise InputError(f"{len(train_set)} training items are fewer than one batch ({config.batch_size})",
+                             file=config.data.train_dir)
+        train(config, train_set, val_set, folder, resume=True)
+        return final if final.exists() else None
+
+    def _datasets(self, config):
+        """The run's datasets, built when missing, opened once per call for runs that share them."""
+        from multipark.cli.train_cmd import prepare_data
+
+        m = config.model
+        key = repr((config.data.to_dict(), m.bev_height, m.bev_width, m.bev_resolution, m.bev_x_max, m.bev_y_max,
+                    m.n_segments, m.n_pieces))
+        if key not in self._data:
+            self._data[key] = prepare_data(config)
+        return self._data[key]
+
+    # ------------------------------------------------------------------ planning and scoring
+    def _set_plan_threads(self) -> None:
+        torch.set_num_threads(self.threads or 1)
+
+    def evaluate_run(self, run: Run, sets: dict[str, EvalSet]) -> None:
+        """Plan (when stale) and score (when stale) ``run``'s checkpoint on every test set."""
+        ckpt = self.layout.checkpoint(run.name)
+        planner = None
+        for es in sets.values():
+            if not plans_fresh(self.layout, self.spec, run.name, es):
+                if planner is None:
+                    self._set_plan_threads()
+                    planner = make_planner(self.spec, ckpt)
+                bar = tqdm(es.scenes, desc=f"plan {run.name}/{es.name}", unit="scene", disable=not self.progress,
+                           dynamic_ncols=True)
+                self._write_plans(run.name, es, planner.name, [planner.plan(s) for s in bar], {"checkpoint": str(ckpt)})
+            self._score(run.name, es)
+
+    def evaluate_expert(self, sets: dict[str, EvalSet]) -> None:
+        """Plan (when stale) and score (when stale) the expert on every test set."""
+        from multipark.cli.expert_cmd import plan_all
+
+        e = self.spec.expert
+        for es in sets.values():
+            if not plans_fresh(self.layout, self.spec, EXPERT, es):
+                sys.stdout.write(f"benchmark: expert on {es.name} ({len(es.scenes)} scenes)\n")
+                plans = plan_all(es.scenes, time_limit=e.time_limit, workers=e.workers, progress=self.progress)
+                self._write_plans(EXPERT, es, EXPERT, plans, {})
+            self._score(EXPERT, es)
+
+    def _write_plans(self, run: str, es: EvalSet, planner: str, plans: list, extra: dict) -> None:
+        from multipark.io.plan_io import write_plans
+        from multipark.plan import PlanFile
+
+        path = self.layout.plans(run, es.name)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_plans(path, PlanFile(planner=planner, plans=plans,
+                                   extra={"benchmark": {"run": run, "set": es.name, "scene_file": str(es.file),
+                                                        "settings": plan_settings(self.spec, run), **extra}}))
+
+    def _score(self, run: str, es: EvalSet) -> None:
+        from multipark.io.plan_io import read_plans
+        from multipark.metrics.evaluate import evaluate
+
+        if metrics_fresh(self.layout, self.spec, run, es):
+            return
+        plans = self.layout.plans(run, es.name)
+        try:
+            result = evaluate(es.scenes, read_plans(plans), progress=self.progress)
+        except InputError as e:
+            raise e.located(file=str(plans)) from None
+        path = self.layout.metrics(run, es.name)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_json_atomic(path, result, indent=1)

@@ -1,0 +1,152 @@
+"""A run's effective training config (base + budget + seed + overrides), and runs that share one.
+
+The effective config of a run is, in order: its base config; the spec's ``common`` overrides;
+its own overrides; then the budget and the seed for every step count and seed field that no
+override set. Two runs whose effective configs are equal (speed and pausing fields aside) are
+trained once: the first name in the spec owns the run folder, the others share it.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+from multipark.benchmark.spec import BenchmarkSpec, RunSpec
+from multipark.io.errors import InputError
+from multipark.model.config import ModelConfig
+from multipark.training.config import TrainConfig, load_config
+
+# fields that change no number a run computes (speed, display, where a run pauses: it resumes exactly)
+NOT_FINGERPRINTED = ("num_threads", "num_workers", "progress", "stop_at_step")
+FREE_FORM = ("vehicle",)  # sections whose keys are not listed in the base config's dict
+
+
+@dataclass(frozen=True, eq=False)
+class Run:
+    """A run to train (possibly under several spec names); one object per effective config, compared by identity."""
+
+    name: str  # the owner: first spec name with this config, names the run folder
+    names: tuple[str, ...]  # every spec name sharing it
+    base: str  # the owner's base config
+    overrides: dict  # the owner's overrides
+    config: TrainConfig  # effective config
+    fingerprint: str  # hash of the effective config (see fingerprint)
+
+    @property
+    def method(self) -> str:
+        return self.config.model.method
+
+
+def apply_overrides(d: dict, overrides: dict, where: str) -> set[str]:
+    """Set dotted (or nested-mapping) overrides into the config mapping ``d`` in place.
+
+    Returns:
+        The dotted names set.
+
+    Raises:
+        InputError: a key that names no field of ``d`` (``field`` is ``where.KEY``).
+    """
+    done: set[str] = set()
+    for key, value in overrides.items():
+        parts = str(key).split(".")
+        node, path = d, []
+        for i, part in enumerate(parts):
+            path.append(part)
+            last = i == len(parts) - 1
+            free = bool(path[:-1]) and path[0] in FREE_FORM
+            if not isinstance(node, dict) or (part not in node and not free):
+                raise InputError("names no field of the base config", field=f"{where}.{key}")
+            if last:
+                if isinstance(value, dict) and isinstance(node.get(part), dict) and part not in FREE_FORM:
+                    done |= {f"{'.'.join(path)}.{k}" for k in apply_overrides(node[part], value, f"{where}.{key}")}
+                else:
+                    node[part] = copy.deepcopy(value)
+                    done.add(".".join(path))
+            else:
+                node = node[part]
+    return done
+
+
+def fingerprint(config: TrainConfig) -> str:
+    """A short hash of the effective config, :data:`NOT_FINGERPRINTED` fields left out."""
+    d = {k: v for k, v in config.to_dict().items() if k not in NOT_FINGERPRINTED}
+    return hashlib.sha1(json.dumps(d, sort_keys=True).encode()).hexdigest()[:12]
+
+
+def effective_config(spec: BenchmarkSpec, name: str, run: RunSpec) -> TrainConfig:
+    """The config run ``name`` trains with (module docstring).
+
+    Raises:
+        InputError: the base config is missing or bad, an override names no field, or the result is invalid.
+    """
+    where = f"runs.{name}"
+    try:
+        d = load_config(run.base).to_dict()
+    except FileNotFoundError:
+        raise InputError(f"no such base config {run.base!r}", file=spec.path, field=f"{where}.base") from None
+    except (ValueError, TypeError) as e:
+        raise InputError(f"base config {run.base!r}: {' '.join(str(e).split())}", file=spec.path,
+                         field=f"{where}.base") from None
+    try:
+        explicit = apply_overrides(d, spec.common, "common") | apply_overrides(d, run.overrides, f"{where}.overrides")
+        method = ModelConfig.from_dict(d["model"]).method
+    except InputError as e:
+        raise e.located(file=spec.path) from None
+    except (ValueError, TypeError) as e:
+        raise InputError(" ".join(str(e).split()), file=spec.path, field=f"{where}.overrides") from None
+    b = spec.budget
+    if "stage2_steps" not in explicit:
+        d["stage2_steps"] = b.stage2_steps if method in b.stage2_methods else 0
+    if "stage1_steps" not in explicit:
+        d["stage1_steps"] = b.stage1_steps + (b.stage2_steps if b.equal_steps and d["stage2_steps"] == 0 else 0)
+    if "seed" not in explicit:
+        d["seed"] = spec.seed
+    try:
+        return TrainConfig.from_dict(d)
+    except InputError as e:
+        raise InputError(e.reason, file=spec.path, field=f"{where}.overrides.{e.field}" if e.field else where) from None
+    except (ValueError, TypeError, ArithmeticError) as e:
+        raise InputError(" ".join(str(e).split()), file=spec.path, field=f"{where}.overrides") from None
+
+
+def resolve_runs(spec: BenchmarkSpec) -> dict[str, Run]:
+    """Every spec run name -> its :class:`Run`; names with equal effective configs map to one Run."""
+    by_print: dict[str, list[str]] = {}
+    configs: dict[str, TrainConfig] = {}
+    for name, run in spec.runs.items():
+        cfg = effective_config(spec, name, run)
+        configs[name] = cfg
+        by_print.setdefault(fingerprint(cfg), []).append(name)
+    out: dict[str, Run] = {}
+    for fp, names in by_print.items():
+        owner = names[0]
+        run = Run(name=owner, names=tuple(names), base=spec.runs[owner].base,
+                  overrides=dict(spec.runs[owner].overrides), config=configs[owner], fingerprint=fp)
+        out.update({n: run for n in names})
+    return out
+
+
+def run_folder_record(run: Run) -> dict:
+    """What ``OUT/runs/NAME/benchmark.json`` holds: the names, the fingerprint and the effective config."""
+    return {"names": list(run.names), "fingerprint": run.fingerprint, "base": run.base, "overrides": run.overrides,
+            "config": run.config.to_dict()}
+
+
+def check_run_folder(run: Run, folder: Path) -> None:
+    """Refuse a run folder trained from another effective config (the spec changed since).
+
+    Raises:
+        InputError: naming the folder.
+    """
+    from multipark.io.atomic import read_json
+
+    record = folder / "benchmark.json"
+    if not record.exists():
+        return
+    old = read_json(record)
+    if not isinstance(old, dict) or old.get("fingerprint") != run.fingerprint:
+        raise InputError(f"run {run.name!r} there was trained from another effective config (the spec's budget, "
+                         f"seed or overrides changed); move the folder away or use another --out", file=str(folder))

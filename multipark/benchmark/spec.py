@@ -1,0 +1,248 @@
+"""The benchmark spec (``multipark/configs/benchmark_cpu.yaml``): budget, test data, runs and tables.
+
+A run is a name, a packaged (or any) training config as its base, and field overrides with
+dotted keys (``model.use_occ: false``). A table lists its rows as ``label: run name``; the
+reserved run name ``expert`` is the privileged expert planner (Table I's reference row).
+Every field is checked when the file is read: a bad one is refused with an
+:class:`~multipark.io.errors.InputError` naming the file and the field.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+
+import yaml
+
+from multipark.io.config_check import check_types, yaml_error_text
+from multipark.io.errors import InputError
+
+TABLE_IDS = ("I", "II", "III", "IV", "V")
+EXPERT = "expert"  # reserved run name: the expert planner, never trained
+_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
+
+
+@dataclass
+class Budget:
+    """The common training budget: every run takes the same number of optimizer steps."""
+
+    stage1_steps: int = 1000  # teacher-forcing steps of every run
+    stage2_steps: int = 100  # argmax-finetuning steps of the runs whose method has a stage 2
+    stage2_methods: tuple[str, ...] = ("multipark", "goalstatus", "onlyreg", "parkingmlp")  # methods with a stage 2
+    equal_steps: bool = True  # a run without a stage 2 trains stage1_steps + stage2_steps steps of stage 1
+
+    def __post_init__(self) -> None:
+        self.stage2_methods = tuple(self.stage2_methods)
+        if self.stage1_steps < 0 or self.stage2_steps < 0 or self.stage1_steps + self.stage2_steps == 0:
+            raise ValueError("stage1_steps and stage2_steps must be >= 0 and not both 0")
+
+
+@dataclass
+class SuiteSpec:
+    """The fixed test suites (``multipark suites``), generated into ``dir`` when missing."""
+
+    dir: str = "runs/suites"  # folder of test-{normal,complex,extreme}.json
+    count: int = 200  # scenes per difficulty written when the suites are missing
+    scenes: int | None = None  # use the first this many scenes per difficulty (null: all)
+
+    def __post_init__(self) -> None:
+        if self.count < 1 or (self.scenes is not None and self.scenes < 1):
+            raise ValueError("count and scenes must be >= 1")
+
+
+@dataclass
+class DLPSpec:
+    """The real Dragon Lake Parking scenes; skipped, with a note, when the file is absent."""
+
+    file: str = "../shared/data/dlp_dev.json"  # scene file (relative to the working directory)
+    scenes: int | None = None  # first this many scenes (null: all)
+
+    def __post_init__(self) -> None:
+        if self.scenes is not None and self.scenes < 1:
+            raise ValueError("scenes must be >= 1 (or null)")
+
+
+@dataclass
+class PlannerSpec:
+    """How the learned planners plan the test scenes (as ``multipark plan``)."""
+
+    top_k: int = 4  # first-segment branches per gear (2·top_k candidates per scene)
+    selection: str | None = None  # LearnedPlanner's candidate selection (null: the planner's default)
+
+    def __post_init__(self) -> None:
+        if self.top_k < 1:
+            raise ValueError("top_k must be >= 1")
+
+
+@dataclass
+class ExpertSpec:
+    """The expert planner's settings (as ``multipark expert``)."""
+
+    time_limit: float = 5.0  # seconds per scene
+    workers: int = 2  # processes
+
+    def __post_init__(self) -> None:
+        if not self.time_limit > 0 or self.workers < 1:
+            raise ValueError("time_limit must be positive and workers >= 1")
+
+
+@dataclass
+class TimingSpec:
+    """Table II: inference time, batch 1, one thread."""
+
+    scenes: int = 20  # timed scenes per difficulty (the first ones of each suite)
+    warmup: int = 3  # untimed plans per model before timing
+
+    def __post_init__(self) -> None:
+        if self.scenes < 1 or self.warmup < 0:
+            raise ValueError("scenes must be >= 1 and warmup >= 0")
+
+
+@dataclass
+class FigureSpec:
+    """The figure of Table I's methods on the same scenes."""
+
+    index: int = 0  # which scene of each test set is drawn
+
+    def __post_init__(self) -> None:
+        if self.index < 0:
+            raise ValueError("index must be >= 0")
+
+
+@dataclass
+class RunSpec:
+    """One training run: a base config and the fields it overrides."""
+
+    base: str  # training YAML or packaged config name (multipark_cpu)
+    overrides: dict = field(default_factory=dict)  # dotted keys -> values, applied after the budget
+
+
+@dataclass
+class TableSpec:
+    """One table: rows as ``label -> run name``."""
+
+    rows: dict[str, str]
+    reference: str | None = None  # Table II: the row label the ratios are relative to
+
+
+@dataclass
+class BenchmarkSpec:
+    """The whole benchmark."""
+
+    path: str  # the file it was read from
+    budget: Budget
+    seed: int  # training seed of every run (model init, batch order, noise)
+    common: dict  # overrides applied to every run before its own
+    suites: SuiteSpec
+    dlp: DLPSpec
+    planner: PlannerSpec
+    expert: ExpertSpec
+    timing: TimingSpec
+    figure: FigureSpec
+    runs: dict[str, RunSpec]
+    tables: dict[str, TableSpec]
+
+
+_SECTIONS = {"budget": Budget, "suites": SuiteSpec, "dlp": DLPSpec, "planner": PlannerSpec, "expert": ExpertSpec,
+             "timing": TimingSpec, "figure": FigureSpec}
+_TOP = set(_SECTIONS) | {"seed", "common", "runs", "tables"}
+
+
+def _build(cls, values, where: str):
+    """``cls(**values)`` with every refusal naming the field ``where[.key]``."""
+    if not isinstance(values, dict):
+        raise InputError(f"expected a mapping, got {type(values).__name__}", field=where)
+    known = {f.name for f in fields(cls)}
+    for key in values:
+        if key not in known:
+            raise InputError(f"unknown field (known: {', '.join(sorted(known))})", field=f"{where}.{key}")
+    check_types(cls, values, where)
+    try:
+        return cls(**values)
+    except TypeError as e:  # a required field is missing
+        raise InputError(" ".join(str(e).split()), field=where) from None
+    except ValueError as e:
+        raise InputError(" ".join(str(e).split()), field=where) from None
+
+
+def _check_name(name, where: str) -> str:
+    if not isinstance(name, str) or not _NAME.match(name):
+        raise InputError(f"expected a run name of letters, digits, '_', '.' and '-', got {name!r}", field=where)
+    return name
+
+
+def _runs(values) -> dict[str, RunSpec]:
+    if not isinstance(values, dict) or not values:
+        raise InputError("expected a mapping of run names to {base, overrides}", field="runs")
+    out = {}
+    for name, run in values.items():
+        _check_name(name, "runs")
+        if name == EXPERT:
+            raise InputError(f"{EXPERT!r} is reserved for the expert planner", field=f"runs.{name}")
+        spec = _build(RunSpec, run, f"runs.{name}")
+        for key in spec.overrides:
+            if not isinstance(key, str) or not key:
+                raise InputError(f"expected a dotted field name, got {key!r}", field=f"runs.{name}.overrides")
+        out[name] = spec
+    return out
+
+
+def _tables(values, runs: dict[str, RunSpec]) -> dict[str, TableSpec]:
+    if not isinstance(values, dict) or not values:
+        raise InputError("expected a mapping of table ids (I ... V) to {rows}", field="tables")
+    out = {}
+    for tid, table in values.items():
+        tid = str(tid)
+        if tid not in TABLE_IDS:
+            raise InputError(f"unknown table (known: {', '.join(TABLE_IDS)})", field=f"tables.{tid}")
+        spec = _build(TableSpec, table, f"tables.{tid}")
+        if not spec.rows:
+            raise InputError("a table needs at least one row", field=f"tables.{tid}.rows")
+        for label, run in spec.rows.items():
+            _check_name(run, f"tables.{tid}.rows.{label}")
+            if run not in runs and not (run == EXPERT and tid == "I"):
+                raise InputError(f"unknown run {run!r}" + (" (the expert is a row of Table I only)"
+                                                          if run == EXPERT else ""),
+                                 field=f"tables.{tid}.rows.{label}")
+        if spec.reference is not None and spec.reference not in spec.rows:
+            raise InputError(f"{spec.reference!r} is not a row label of this table", field=f"tables.{tid}.reference")
+        out[tid] = spec
+    return out
+
+
+def load_spec(path: str | Path) -> BenchmarkSpec:
+    """Read and check a benchmark YAML.
+
+    Raises:
+        InputError: missing or malformed file, or a bad field (the message names the file and the field).
+    """
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InputError("no such benchmark spec", file=str(path)) from None
+    except IsADirectoryError:
+        raise InputError("is a directory, expected a YAML file", file=str(path)) from None
+    except yaml.YAMLError as e:
+        raise InputError(yaml_error_text(e), file=str(path)) from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise InputError(f"cannot read: {e}", file=str(path)) from None
+    if not isinstance(data, dict):
+        raise InputError("expected a mapping at the top level", file=str(path))
+    try:
+        for key in data:
+            if key not in _TOP:
+                raise InputError(f"unknown field (known: {', '.join(sorted(_TOP))})", field=str(key))
+        seed = data.get("seed", 0)
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise InputError(f"expected a whole number >= 0, got {seed!r}", field="seed")
+        common = data.get("common") or {}
+        if not isinstance(common, dict):
+            raise InputError("expected a mapping of dotted fields to values", field="common")
+        sections = {name: _build(cls, data.get(name) or {}, name) for name, cls in _SECTIONS.items()}
+        runs = _runs(data.get("runs"))
+        tables = _tables(data.get("tables"), runs)
+    except InputError as e:
+        raise e.located(file=str(path)) from None
+    return BenchmarkSpec(path=str(path), seed=seed, common=common, runs=runs, tables=tables, **sections)

@@ -1,0 +1,245 @@
+"""Tables I–V from the metric files and the timing record, as Markdown and CSV.
+
+A table is built only from up-to-date files (:func:`~multipark.benchmark.runner.metrics_fresh`);
+every cell it cannot fill is listed in ``Table.missing`` and the table is pending, never
+filled with a guess. ``overall`` pools the scenes of the three fixed suites (metrics
+aggregated over their per-scene rows, as ``multipark evaluate`` does over one file).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from multipark.benchmark.eval_sets import DLP, EvalSet
+from multipark.benchmark.layout import Layout
+from multipark.benchmark.runner import metrics_fresh
+from multipark.benchmark.runs import Run
+from multipark.benchmark.spec import EXPERT, BenchmarkSpec
+from multipark.dataset.splits import SUITE_DIFFICULTIES
+from multipark.io.atomic import read_json
+from multipark.metrics.aggregate import aggregate
+
+OVERALL = "overall"
+TITLES = {"I": "Performance comparison with prior works",
+          "II": "Inference time of the AR models, batch 1, one thread",
+          "III": "Outcome loss on which modalities",
+          "IV": "Loss components of the two-stage training",
+          "V": "Collision rate without OCC or PSD input, by difficulty"}
+
+
+def _pct(digits: int) -> Callable[[float], str]:
+    return lambda v: f"{100.0 * v:.{digits}f}"
+
+
+def _num(digits: int) -> Callable[[float], str]:
+    return lambda v: f"{v:.{digits}f}"
+
+
+# metric key -> (header, formatter)
+METRICS: dict[str, tuple[str, Callable[[float], str]]] = {
+    "long_offset": ("Long. offset (m)", _num(3)),
+    "lat_offset": ("Lat. offset (m)", _num(3)),
+    "orie_offset_deg": ("Orie. offset (deg)", _num(2)),
+    "cover_rate": ("Cover. rate (%)", _pct(1)),
+    "coll_rate": ("Coll. rate (%)", _pct(1)),
+    "coll_prop": ("Coll. prop (%)", _pct(2)),
+    "succ_rate": ("Succ. rate (%)", _pct(1)),
+}
+TABLE_I_METRICS = tuple(METRICS)
+TABLE_III_METRICS = ("long_offset", "lat_offset", "orie_offset_deg")
+TABLE_IV_METRICS = ("cover_rate", "coll_rate", "succ_rate")
+
+
+@dataclass
+class Block:
+    """One Markdown table (Table I has one per test set)."""
+
+    subtitle: str | None
+    header: list[str]
+    rows: list[list[str]]
+    records: list[dict]  # the CSV rows, unformatted
+
+
+@dataclass
+class Table:
+    """A built table: its blocks, or what is missing."""
+
+    id: str
+    title: str
+    blocks: list[Block] = field(default_factory=list)
+    missing: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def complete(self) -> bool:
+        return not self.missing
+
+    def markdown(self, heading: str = "##") -> str:
+        lines = [f"{heading} Table {self.id}: {self.title}", ""]
+        for b in self.blocks:
+            if b.subtitle:
+                lines += [f"**{b.subtitle}**", ""]
+            lines.append("| " + " | ".join(b.header) + " |")
+            lines.append("|" + "|".join([":---"] + ["---:"] * (len(b.header) - 1)) + "|")
+            lines += ["| " + " | ".join(r) + " |" for r in b.rows]
+            lines.append("")
+        lines += [f"- {n}" for n in self.notes]
+        return "\n".join(lines).strip() + "\n"
+
+    def csv(self) -> str:
+        records = [r for b in self.blocks for r in b.records]
+        keys = list(dict.fromkeys(k for r in records for k in r))
+        buf = io.StringIO()
+        w = csv.DictWriter(buf, fieldnames=keys, lineterminator="\n")
+        w.writeheader()
+        w.writerows(records)
+        return buf.getvalue()
+
+
+class MetricStore:
+    """Up-to-date metric sets of (run folder, set), read once; ``overall`` pools the fixed suites."""
+
+    def __init__(self, spec: BenchmarkSpec, layout: Layout, sets: dict[str, EvalSet]):
+        self.spec = spec
+        self.layout = layout
+        self.sets = sets
+        self._rows: dict[tuple[str, str], list[dict] | None] = {}
+
+    def rows(self, run: str, set_name: str) -> list[dict] | None:
+        key = (run, set_name)
+        if key not in self._rows:
+            es = self.sets[set_name]
+            fresh = metrics_fresh(self.layout, self.spec, run, es)
+            self._rows[key] = read_json(self.layout.metrics(run, set_name))["scenes"] if fresh else None
+        return self._rows[key]
+
+    def metrics(self, run: str, set_name: str) -> tuple[dict | None, list[str]]:
+        """The metric set and the ``run/set`` files missing for it."""
+        parts = SUITE_DIFFICULTIES if set_name == OVERALL else (set_name,)
+        rows, missing = [], []
+        for p in parts:
+            r = self.rows(run, p)
+            if r is None:
+                missing.append(f"{run}/{p}")
+            else:
+                rows += r
+        return (aggregate(rows) if not missing else None), missing
+
+
+def _folder(runs: dict[str, Run], name: str) -> str:
+    return EXPERT if name == EXPERT else runs[name].name
+
+
+def _shared_notes(spec_rows: dict[str, str], runs: dict[str, Run]) -> list[str]:
+    """Notes on rows that are one training run (identical effective configs)."""
+    by_folder: dict[str, list[str]] = {}
+    for label, name in spec_rows.items():
+        by_folder.setdefault(_folder(runs, name), []).append(label)
+    return [f"{' and '.join(labels)} are one run (`{folder}`): their effective training configs are identical."
+            for folder, labels in by_folder.items() if len(labels) > 1]
+
+
+def metric_block(store: MetricStore, runs: dict[str, Run], rows: dict[str, str], columns: list[tuple[str, str]],
+                 subtitle: str | None, missing: list[str]) -> Block:
+    """Rows ``label -> run`` by columns ``(set, metric key)``, each one set or each one metric.
+
+    Run/set files that are not up to date are appended to ``missing``.
+    """
+    one_set = len({s for s, _ in columns}) == 1
+    header = ["Method"] + [METRICS[k][0] if one_set else s.capitalize() for s, k in columns]
+    out, records = [], []
+    for label, name in rows.items():
+        folder = _folder(runs, name)
+        cells = [label]
+        rec: dict = {"label": label, "run": folder}
+        rec.update({"set": columns[0][0]} if one_set else {"metric": columns[0][1]})
+        for s, k in columns:
+            m, miss = store.metrics(folder, s)
+            missing += [x for x in miss if x not in missing]
+            v = None if m is None else m.get(k)
+            cells.append("–" if v is None else METRICS[k][1](v))
+            rec[k if one_set else s] = v
+        out.append(cells)
+        records.append(rec)
+    return Block(subtitle=subtitle, header=header, rows=out, records=records)
+
+
+def scenes_text(n: int) -> str:
+    return f"{n} scene" + ("" if n == 1 else "s")
+
+
+def _set_title(name: str, sets: dict[str, EvalSet]) -> str:
+    if name == OVERALL:
+        n = sum(len(sets[d].scenes) for d in SUITE_DIFFICULTIES)
+        return f"{OVERALL} ({scenes_text(n)}: the three fixed suites pooled)"
+    return f"{name} ({scenes_text(len(sets[name].scenes))})"
+
+
+def build_metric_table(tid: str, spec: BenchmarkSpec, runs: dict[str, Run], store: MetricStore) -> Table:
+    """Table I, III, IV or V."""
+    rows = spec.tables[tid].rows
+    t = Table(id=tid, title=TITLES[tid], notes=_shared_notes(rows, runs))
+    if tid == "I":
+        for s in [OVERALL, *SUITE_DIFFICULTIES] + ([DLP] if DLP in store.sets else []):
+            t.blocks.append(metric_block(store, runs, rows, [(s, k) for k in TABLE_I_METRICS],
+                                         _set_title(s, store.sets), t.missing))
+        if DLP not in store.sets:
+            t.notes.append("DLP scenes absent: no DLP block.")
+    elif tid in ("III", "IV"):
+        keys = TABLE_III_METRICS if tid == "III" else TABLE_IV_METRICS
+        t.blocks.append(metric_block(store, runs, rows, [(OVERALL, k) for k in keys], _set_title(OVERALL, store.sets),
+                                     t.missing))
+    else:
+        t.blocks.append(metric_block(store, runs, rows, [(d, "coll_rate") for d in SUITE_DIFFICULTIES],
+                                     METRICS["coll_rate"][0], t.missing))
+    return t
+
+
+def build_timing_table(spec: BenchmarkSpec, runs: dict[str, Run], record: dict | None,
+                       pending: list[str]) -> Table:
+    """Table II from a timing record (``None``: pending for the reasons in ``pending``)."""
+    table_spec = spec.tables["II"]
+    t = Table(id="II", title=TITLES["II"], notes=_shared_notes(table_spec.rows, runs))
+    if record is None:
+        t.missing = list(pending) or ["timing not measured yet"]
+        return t
+    stats = {}
+    for label, name in table_spec.rows.items():
+        r = record["results"][runs[name].name]
+        stats[label] = {k: (float(np.median(r[k])), float(np.percentile(r[k], 95))) for k in ("plan_ms", "network_ms")}
+    ref = stats.get(table_spec.reference) if table_spec.reference else None
+    header = ["Method", "Plan median (ms)", "Plan p95 (ms)", "Network median (ms)", "Network p95 (ms)"]
+    if ref:
+        header += [f"Plan / {table_spec.reference}", f"Network / {table_spec.reference}"]
+    rows, records = [], []
+    for label, st in stats.items():
+        (pm, pp), (nm, npc) = st["plan_ms"], st["network_ms"]
+        cells = [label, f"{pm:.1f}", f"{pp:.1f}", f"{nm:.1f}", f"{npc:.1f}"]
+        rec = {"label": label, "run": runs[table_spec.rows[label]].name, "plan_median_ms": pm, "plan_p95_ms": pp,
+               "network_median_ms": nm, "network_p95_ms": npc}
+        if ref:
+            rec["plan_ratio"], rec["network_ratio"] = pm / ref["plan_ms"][0], nm / ref["network_ms"][0]
+            cells += [f"{rec['plan_ratio']:.2f}×", f"{rec['network_ratio']:.2f}×"]
+        rows.append(cells)
+        records.append(rec)
+    n = len(record["scenes"])
+    t.blocks.append(Block(subtitle=f"{scenes_text(n)} (the first {spec.timing.scenes} of each fixed suite), "
+                                   f"{record['settings']['warmup']} warm-up plans per model, "
+                                   f"{2 * record['settings']['top_k']} candidates per scene",
+                          header=header, rows=rows, records=records))
+    t.notes.append("Plan: the whole `LearnedPlanner.plan` per scene (rasterise, network and everything after it); "
+                   "network: `generate` alone on rasters built beforehand. Ratios are of the medians.")
+    return t
+
+
+def build_tables(spec: BenchmarkSpec, runs: dict[str, Run], layout: Layout, sets: dict[str, EvalSet],
+                 tables: list[str], timing: dict | None, timing_pending: list[str]) -> dict[str, Table]:
+    """The requested tables, in order."""
+    store = MetricStore(spec, layout, sets)
+    return {tid: (build_timing_table(spec, runs, timing, timing_pending) if tid == "II"
+                  else build_metric_table(tid, spec, runs, store)) for tid in tables}

@@ -1,0 +1,81 @@
+"""Table II: inference time of the autoregressive models, batch 1, one thread.
+
+All models are timed in one process, one after another, on the same scenes: per scene the
+whole ``plan`` (rasterise, network and everything after it) and the network alone
+(``generate`` on features built beforehand). The measurements are kept in
+``OUT/timing/table_II.json`` and redone only when a checkpoint is newer than them, or the
+models, the scenes or the planner settings changed.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import torch
+from tqdm import tqdm
+
+from multipark.benchmark.layout import is_newer
+from multipark.benchmark.runner import make_planner, plan_settings
+from multipark.benchmark.spec import BenchmarkSpec
+from multipark.io.atomic import read_json, write_json_atomic
+from multipark.io.errors import InputError
+from multipark.scenes.model import Scene
+
+
+def _ms(t0: float) -> float:
+    return (time.perf_counter() - t0) * 1000.0
+
+
+def time_planner(planner, scenes: list[Scene], warmup: int) -> dict[str, list[float]]:
+    """Per-scene milliseconds of a :class:`~multipark.planner.learned.LearnedPlanner`'s ``plan`` and of its
+    network alone."""
+    for s in scenes[:warmup]:
+        planner.plan(s)
+    plan_ms = []
+    for s in scenes:
+        t0 = time.perf_counter()
+        planner.plan(s)
+        plan_ms.append(_ms(t0))
+    feats = [planner.features(s) for s in scenes]  # rasters built before timing the network
+    net_ms = []
+    with torch.no_grad():
+        for f in feats:
+            t0 = time.perf_counter()
+            planner.model.generate(f["bev"], f["target_pose"], top_k=planner.top_k)
+            net_ms.append(_ms(t0))
+    return {"plan_ms": plan_ms, "network_ms": net_ms}
+
+
+def _settings(spec: BenchmarkSpec) -> dict:
+    return {"threads": 1, "batch": 1, "warmup": spec.timing.warmup, **plan_settings(spec, "learned")}
+
+
+def timing_fresh(path: Path, spec: BenchmarkSpec, checkpoints: dict[str, Path], scenes: list[Scene]) -> bool:
+    """The stored measurements cover these models, scenes and settings and are newer than every checkpoint."""
+    if not is_newer(path, *checkpoints.values()):
+        return False
+    try:
+        old = read_json(path)
+    except InputError:
+        return False
+    return (isinstance(old, dict) and sorted(old.get("results", {})) == sorted(checkpoints)
+            and old.get("scenes") == [s.id for s in scenes] and old.get("settings") == _settings(spec))
+
+
+def measure(path: Path, spec: BenchmarkSpec, checkpoints: dict[str, Path], scenes: list[Scene],
+            progress: bool = True) -> dict:
+    """Time every checkpoint (run name -> path) on ``scenes`` with one torch thread; write and return the record."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        results = {}
+        for name, ckpt in tqdm(checkpoints.items(), desc="time (Table II)", unit="model", disable=not progress):
+            results[name] = time_planner(make_planner(spec, ckpt), scenes, spec.timing.warmup)
+    finally:
+        torch.set_num_threads(threads)
+    record = {"settings": _settings(spec), "scenes": [s.id for s in scenes],
+              "checkpoints": {k: str(v) for k, v in checkpoints.items()}, "results": results}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(path, record, indent=1)
+    return record

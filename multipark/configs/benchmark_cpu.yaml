@@ -1,0 +1,102 @@
+# The paper's Tables I–V on our data, on a 2-core CPU (every field: multipark/benchmark/spec.py).
+#   multipark benchmark --config benchmark_cpu --out runs/benchmark [--docs docs/results.md]
+# Resumable: run the same command again after a kill; finished runs, plans and scores are kept.
+#
+# Budget: every run takes the same number of optimizer steps. A run whose method has a stage 2
+# (argmax finetuning with the outcome loss: multipark, goalstatus, onlyreg, parkingmlp) trains
+# stage1_steps of teacher forcing then stage2_steps of stage 2; a run without one (parkinge2e,
+# transparking, transfuser, and the "w/o argmax finetuning" ablation) trains stage1_steps +
+# stage2_steps steps of stage 1 (equal_steps). Batch, optimizer, data and noise are each base
+# config's, which all share (multipark/configs/*_cpu.yaml).
+budget:
+  stage1_steps: 1000
+  stage2_steps: 100
+  stage2_methods: [multipark, goalstatus, onlyreg, parkingmlp]
+  equal_steps: true
+seed: 0                    # training seed of every run (the suites use seed 1001, validation 1000)
+common: {}                 # dotted overrides applied to every run before its own, e.g. {num_threads: 2}
+suites:
+  dir: runs/suites         # written by `multipark suites` semantics when missing
+  count: 200               # scenes per difficulty written when missing
+  scenes: 100              # the first 100 per difficulty are used
+dlp:
+  file: ../shared/data/dlp_dev.json   # skipped with a note when absent
+  scenes: null             # all 125
+planner:
+  top_k: 4                 # as `multipark plan`'s default: 8 candidates per scene
+  selection: null          # LearnedPlanner's candidate selection; null: its default
+expert:
+  time_limit: 5.0          # as `multipark expert`'s default
+  workers: 2
+timing:
+  scenes: 20               # Table II: the first 20 scenes of each suite (60), batch 1, one thread
+  warmup: 3
+figure:
+  index: 0                 # the first scene of each test set
+
+# Each run: a base config and field overrides (dotted keys). Runs with identical effective configs
+# are trained once (here multipark_no_occ is goalstatus: MultiPark without the OCC input).
+runs:
+  multipark: {base: multipark_cpu}
+  parkinge2e: {base: parkinge2e_cpu}
+  transparking: {base: transparking_cpu}
+  transfuser: {base: transfuser_cpu}
+  goalstatus: {base: goalstatus_cpu}
+  parkingmlp: {base: parkingmlp_cpu}
+  onlyreg: {base: onlyreg_cpu}
+  # Table III: outcome loss on which modalities (multipark_cpu: all)
+  multipark_outcome_none: {base: multipark_cpu, overrides: {loss.outcome_modalities: none}}
+  multipark_outcome_winner: {base: multipark_cpu, overrides: {loss.outcome_modalities: winner}}
+  multipark_outcome_non_winner: {base: multipark_cpu, overrides: {loss.outcome_modalities: non_winner}}
+  # Table IV: loss components
+  multipark_no_imitation: {base: multipark_cpu, overrides: {loss.imitation_weight: 0.0}}
+  multipark_no_endpoint: {base: multipark_cpu, overrides: {loss.w_endpoint: 0.0}}
+  multipark_no_argmax: {base: multipark_cpu, overrides: {stage2_steps: 0}}
+  # Table V: perception inputs
+  multipark_no_occ: {base: multipark_cpu, overrides: {model.use_occ: false}}
+  multipark_no_psd: {base: multipark_cpu, overrides: {model.use_psd: false}}
+  goalstatus_no_psd: {base: goalstatus_cpu, overrides: {model.use_psd: false}}
+  parkinge2e_no_occ: {base: parkinge2e_cpu, overrides: {model.use_occ: false}}
+  parkinge2e_no_psd: {base: parkinge2e_cpu, overrides: {model.use_psd: false}}
+
+# Each table: rows as "label: run"; "expert" is the expert planner (Table I's reference row).
+tables:
+  I:
+    rows:
+      Expert (reference): expert
+      ParkingE2E: parkinge2e
+      TransParking: transparking
+      TransFuser: transfuser
+      GoalStatus: goalstatus
+      ParkingMLP: parkingmlp
+      OnlyReg: onlyreg
+      MultiPark: multipark
+  II:
+    rows:
+      ParkingE2E: parkinge2e
+      TransParking: transparking
+      OnlyReg: onlyreg
+      MultiPark: multipark
+    reference: MultiPark
+  III:
+    rows:
+      no modality: multipark_outcome_none
+      winner: multipark_outcome_winner
+      non-winner: multipark_outcome_non_winner
+      all modalities: multipark
+  IV:
+    rows:
+      w/o imitation: multipark_no_imitation
+      w/o endpoint: multipark_no_endpoint
+      w/o argmax finetuning: multipark_no_argmax
+      full training: multipark
+  V:
+    rows:
+      GoalStatus full (= w/o OCC): goalstatus
+      GoalStatus w/o PSD: goalstatus_no_psd
+      ParkingE2E full: parkinge2e
+      ParkingE2E w/o OCC: parkinge2e_no_occ
+      ParkingE2E w/o PSD: parkinge2e_no_psd
+      MultiPark full: multipark
+      MultiPark w/o OCC: multipark_no_occ
+      MultiPark w/o PSD: multipark_no_psd

@@ -1,0 +1,228 @@
+"""``multipark benchmark`` on a tiny spec: trains, plans, scores, writes the tables; resumes; refuses bad input.
+
+The spec trains tiny models for a few steps on a four-scene dataset, and tests on one scene per
+difficulty plus a one-scene stand-in for the DLP file, so the whole file runs in well under a
+minute on 2 cores. Nothing outside the test's temporary folder is read or written.
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import pytest
+import yaml
+
+from tests.helpers import assert_one_line_error, run_cli, simple_scene
+
+TINY_DATASET = {"dataset": {"scenes": 4, "seed": 5, "shard_size": 2, "difficulty_mix": {"normal": 1.0},
+                            "type_mix": {"perpendicular": 1.0}, "expert_time_limit": 3.0}}
+TINY_MODEL = {"encoder_channels": [4, 8, 8], "d_model": 16, "n_heads": 2, "n_dec_layers": 1, "ffn_dim": 32}
+
+
+def tiny_spec(root: Path, **changes) -> dict:
+    """A benchmark spec whose every run is tiny; ``changes`` replace top-level sections."""
+    spec = {
+        "budget": {"stage1_steps": 3, "stage2_steps": 2, "stage2_methods": ["multipark", "onlyreg"]},
+        "seed": 0,
+        "common": {"data": {"train_dir": str(root / "data" / "train"), "train_dataset": str(root / "ds.yaml"),
+                            "val_dir": str(root / "data" / "val"), "val_scenes": 0, "workers": 1,
+                            "max_points": 64},
+                   "model": TINY_MODEL, "batch_size": 2, "warmup_steps": 1, "val_every": 0, "ckpt_every": 2,
+                   "log_every": 1, "num_threads": 1, "loss.rollout_top_k": 1},
+        "suites": {"dir": str(root / "suites"), "count": 1, "scenes": 1},
+        "dlp": {"file": str(root / "dlp.json")},
+        "expert": {"time_limit": 1.0, "workers": 1},
+        "timing": {"scenes": 1, "warmup": 0},
+        "runs": {"mp": {"base": "multipark_cpu"},
+                 "mp_same": {"base": "multipark_cpu", "overrides": {"loss.outcome_modalities": "all"}},
+                 "onlyreg": {"base": "onlyreg_cpu"},
+                 "mp_noarg": {"base": "multipark_cpu", "overrides": {"stage2_steps": 0}}},
+        "tables": {"I": {"rows": {"Expert": "expert", "OnlyReg": "onlyreg", "MultiPark": "mp"}},
+                   "II": {"rows": {"OnlyReg": "onlyreg", "MultiPark": "mp"}, "reference": "MultiPark"},
+                   "III": {"rows": {"all": "mp", "all again": "mp_same"}},
+                   "IV": {"rows": {"w/o argmax": "mp_noarg", "full": "mp"}},
+                   "V": {"rows": {"MultiPark full": "mp"}}},
+    }
+    spec.update(changes)
+    return spec
+
+
+def write_spec(root: Path, spec: dict, name: str = "bench.yaml") -> Path:
+    path = root / name
+    path.write_text(yaml.safe_dump(spec, sort_keys=False))
+    return path
+
+
+@pytest.fixture
+def root(tmp_path, monkeypatch):
+    """The test folder (also the working directory), with the dataset recipe and a one-scene 'DLP' file."""
+    from multipark.io.scene_io import write_scenes
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "ds.yaml").write_text(yaml.safe_dump(TINY_DATASET))
+    real = simple_scene("dlp-000")
+    real.difficulty, real.slot_type = "real", "unknown"
+    write_scenes(tmp_path / "dlp.json", [real])
+    return tmp_path
+
+
+def work_files(out: Path) -> dict[str, int]:
+    """Modification times of every file a call trains, plans, scores or times (not the tables it rewrites)."""
+    return {str(p.relative_to(out)): p.stat().st_mtime_ns for part in ("runs", "plans", "metrics", "timing")
+            for p in sorted((out / part).rglob("*")) if p.is_file()}
+
+
+def test_benchmark_trains_plans_scores_writes_and_resumes(root, capsys):
+    spec = write_spec(root, tiny_spec(root, common={**tiny_spec(root)["common"], "stop_at_step": 2}))
+    out = root / "out"
+
+    # a first call stopped after 2 steps of each run, as a killed benchmark would be
+    code, _, err = run_cli(capsys, "benchmark", "--config", spec, "--out", out, "--train-only", "--no-progress")
+    assert code == 0, err
+    assert sorted(p.name for p in (out / "runs").iterdir()) == ["mp", "mp_noarg", "onlyreg"]  # mp_same is mp
+    assert not (out / "runs" / "mp" / "final.pt").exists() and (out / "runs" / "mp" / "last.pt").exists()
+    with (out / "runs" / "mp" / "train.csv").open() as f:
+        before = list(csv.DictReader(f))
+    assert [int(r["step"]) for r in before] == [1, 2]
+
+    # the full call resumes each run at step 2 and finishes it, then plans, scores and writes
+    spec = write_spec(root, tiny_spec(root))
+    docs = root / "docs" / "results.md"
+    docs.parent.mkdir()
+    code, stdout, err = run_cli(capsys, "benchmark", "--config", spec, "--out", out, "--docs", docs,
+                                "--no-progress")
+    assert code == 0, err
+    with (out / "runs" / "mp" / "train.csv").open() as f:
+        after = list(csv.DictReader(f))
+    assert [int(r["step"]) for r in after] == [1, 2, 3, 4, 5] and after[:2] == before  # continued, not redone
+    assert yaml.safe_load((out / "runs" / "mp_noarg" / "config.yaml").read_text())["stage1_steps"] == 5  # same budget
+    for run in ("expert", "mp", "onlyreg", "mp_noarg"):
+        for s in ("normal", "complex", "extreme", "dlp"):
+            assert (out / "plans" / run / f"{s}.json").exists() and (out / "metrics" / run / f"{s}.json").exists()
+    for t in ("I", "II", "III", "IV", "V"):
+        assert f"Table {t}: complete" in stdout
+        assert (out / "tables" / f"table_{t}.md").exists() and (out / "tables" / f"table_{t}.csv").exists()
+    table_i = (out / "tables" / "table_I.md").read_text()
+    assert "Expert" in table_i and "dlp (1 scene)" in table_i and "Succ. rate" in table_i
+    with (out / "tables" / "table_II.csv").open() as f:
+        rows = {r["label"]: r for r in csv.DictReader(f)}
+    assert float(rows["MultiPark"]["plan_ratio"]) == 1.0 and float(rows["OnlyReg"]["plan_median_ms"]) > 0
+    assert "all and all again are one run" in (out / "tables" / "table_III.md").read_text()
+    results = (out / "results.md").read_text()
+    for text in ("## Command", "multipark benchmark --config", "## Machine", "CPU:", "torch ", "4 scenes (seed 5)",
+                 "training seed 0", "| `mp` | `mp_same` |", "### Table V", "![methods](figures/methods.png)"):
+        assert text in results, text
+    assert "Pending" not in results
+    assert (out / "figures" / "methods.png").stat().st_size > 10_000
+    assert "![methods](results/methods.png)" in docs.read_text()
+    assert (root / "docs" / "results" / "methods.png").exists()
+
+    # a second call trains, plans, scores and times nothing
+    before = work_files(out)
+    assert "runs/mp/final.pt" in before and "timing/table_II.json" in before
+    code, stdout, err = run_cli(capsys, "benchmark", "--config", spec, "--out", out, "--no-progress")
+    assert code == 0, err
+    assert work_files(out) == before
+    assert "timing" not in stdout and "Table I: complete" in stdout
+
+    # other planner settings: the learned runs are planned, scored and timed again, nothing is retrained
+    spec = write_spec(root, tiny_spec(root, planner={"top_k": 1}))
+    code, stdout, err = run_cli(capsys, "benchmark", "--config", spec, "--out", out, "--no-progress")
+    assert code == 0, err
+    after = work_files(out)
+    changed = {k for k in before if after[k] != before[k]}
+    assert {k for k in changed if k.startswith("runs/")} == set()
+    assert "plans/mp/normal.json" in changed and "metrics/onlyreg/dlp.json" in changed
+    assert "timing/table_II.json" in changed and "plans/expert/normal.json" not in changed
+
+
+def test_missing_runs_leave_their_tables_pending(root, capsys):
+    spec = write_spec(root, tiny_spec(root, dlp={"file": str(root / "absent.json")}))
+    out = root / "out"
+    code, stdout, err = run_cli(capsys, "benchmark", "--config", spec, "--out", out, "--no-train", "--tables",
+                                "I,IV", "--runs", "expert", "--no-progress")
+    assert code == 0, err
+    assert "Table I: pending" in stdout and "onlyreg/normal" in stdout and "Table IV: pending" in stdout
+    assert not (out / "runs").exists() and not (out / "tables" / "table_I.md").exists()
+    assert (out / "metrics" / "expert" / "normal.json").exists()  # the expert's row is done
+    results = (out / "results.md").read_text()
+    assert "Pending; missing: onlyreg/normal" in results and "DLP scenes skipped" in results
+
+
+@pytest.mark.parametrize("change, words", [
+    ({"runs": {"mp": {"base": "multipark_cpu", "overrides": {"model.use_oc": False}}}},
+     ["bench.yaml", "runs.mp.overrides.model.use_oc"]),
+    ({"runs": {"mp": {"base": "multipark_cpu", "overrides": {"model.use_occ": "no"}}}},
+     ["bench.yaml", "model.use_occ", "true or false"]),
+    ({"runs": {"mp": {"base": "no_such_config"}}}, ["bench.yaml", "runs.mp.base"]),
+    ({"budget": {"stage1_steps": "many"}}, ["bench.yaml", "budget.stage1_steps"]),
+    ({"budget": {"stage_1": 3}}, ["bench.yaml", "budget.stage_1", "unknown field"]),
+    ({"tables": {"VI": {"rows": {"x": "mp"}}}}, ["bench.yaml", "tables.VI", "unknown table"]),
+    ({"tables": {"I": {"rows": {"x": "nope"}}}}, ["bench.yaml", "tables.I.rows.x", "unknown run 'nope'"]),
+    ({"colour": "red"}, ["bench.yaml", "colour", "unknown field"]),
+])
+def test_bad_spec_fields_are_refused(root, capsys, change, words):
+    spec = tiny_spec(root)
+    for key, value in change.items():
+        spec[key] = {**spec[key], **value} if isinstance(spec.get(key), dict) else value
+    path = write_spec(root, spec)
+    code, _, err = run_cli(capsys, "benchmark", "--config", path, "--out", root / "out", "--no-progress")
+    line = assert_one_line_error(code, err)
+    for w in words:
+        assert w in line, line
+    assert not (root / "out").exists()
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--runs", "mp,nope"], ["--runs", "unknown run 'nope'"]),
+    (["--tables", "I,VI"], ["--tables", "unknown table 'VI'"]),
+    (["--train-only", "--no-train"], ["not allowed with"]),
+    (["--threads", "0"], ["--threads"]),
+    (["--tables", ","], ["--tables"]),
+])
+def test_bad_arguments_are_refused(root, capsys, args, words):
+    path = write_spec(root, tiny_spec(root))
+    code, _, err = run_cli(capsys, "benchmark", "--config", path, "--out", root / "out", *args)
+    line = assert_one_line_error(code, err)
+    for w in words:
+        assert w in line, line
+    assert not (root / "out").exists()
+
+
+def test_missing_spec_and_bad_outputs_are_refused(root, capsys):
+    line = assert_one_line_error(*run_cli(capsys, "benchmark", "--config", "no_such_spec", "--out", "o")[::2])
+    assert "no_such_spec" in line
+    path = write_spec(root, tiny_spec(root))
+    (root / "file").write_text("x")
+    line = assert_one_line_error(*run_cli(capsys, "benchmark", "--config", path, "--out", root / "file")[::2])
+    assert "not a directory" in line
+    line = assert_one_line_error(*run_cli(capsys, "benchmark", "--config", path, "--out", "o", "--docs",
+                                          root / "nodir" / "r.md")[::2])
+    assert "does not exist" in line
+
+
+def test_packaged_spec_resolves_and_shares_identical_runs():
+    from multipark.benchmark.runs import resolve_runs
+    from multipark.benchmark.spec import load_spec
+    from multipark.cli.train_cmd import resolve_config
+
+    spec = load_spec(resolve_config("benchmark_cpu"))
+    runs = resolve_runs(spec)
+    assert runs["multipark_no_occ"] is runs["goalstatus"]  # MultiPark w/o OCC is GoalStatus: trained once
+    owners = set(runs.values())
+    assert {r.config.total_steps for r in owners} == {spec.budget.stage1_steps + spec.budget.stage2_steps}
+    assert runs["parkinge2e"].config.stage2_steps == 0 and runs["multipark"].config.stage2_steps > 0
+    assert runs["multipark_no_argmax"].config.stage2_steps == 0
+    assert set(spec.tables) == {"I", "II", "III", "IV", "V"}
+
+
+def test_a_run_folder_from_another_config_is_refused(root, capsys):
+    path = write_spec(root, tiny_spec(root))
+    folder = root / "out" / "runs" / "mp"
+    folder.mkdir(parents=True)
+    (folder / "benchmark.json").write_text('{"fingerprint": "0123456789ab"}')
+    code, _, err = run_cli(capsys, "benchmark", "--config", path, "--out", root / "out", "--no-progress")
+    line = assert_one_line_error(code, err)
+    assert str(folder) in line and "another effective config" in line
+    assert not (root / "out" / "plans").exists()
