@@ -3,7 +3,8 @@
     python scripts/model_card.py --run runs/multipark --weights multipark/assets/multipark_default.pt \
         --suites runs/suites --dlp ../shared/data/dlp_dev.json --out multipark/assets/MODEL_CARD.md
 
-Scores the run's ``stage1.pt`` (teacher forcing only) and the shipped weights (both stages) with
+Scores the shipped weights (with and without the planner's candidate selection) and a comparison
+checkpoint (e.g. the run's ``stage1.pt``, teacher forcing only) with
 ``multipark plan`` + ``multipark evaluate`` semantics, times inference (batch 1, one thread: the
 whole ``plan`` per scene, and the network alone), and writes the card with the training command,
 data size, training time and the metrics. Metrics JSONs go to ``RUN/eval/``.
@@ -23,7 +24,7 @@ import torch
 import yaml
 
 from multipark.dataset.stats import dataset_stats
-from multipark.io.atomic import write_json_atomic
+from multipark.io.atomic import write_bytes_atomic, write_json_atomic
 from multipark.io.scene_io import read_scenes
 from multipark.metrics.evaluate import evaluate
 from multipark.plan import PlanFile
@@ -67,6 +68,7 @@ def main() -> None:
     ap.add_argument("--out", required=True)
     ap.add_argument("--compare", default="", help="another checkpoint to score beside the shipped one")
     ap.add_argument("--compare-label", default="compare")
+    ap.add_argument("--top-k", type=int, default=4, help="first-segment branches per gear (as `multipark plan`)")
     ap.add_argument("--note", default="", help="a paragraph on how the shipped weights relate to the command")
     ap.add_argument("--train-command", default="multipark train --config multipark_cpu --out runs/multipark "
                                                 "--export multipark/assets/multipark_default.pt")
@@ -77,14 +79,16 @@ def main() -> None:
     sets = {d: read_scenes(Path(args.suites) / f"test-{d}.json") for d in ("normal", "complex", "extreme")}
     if args.dlp and Path(args.dlp).exists():
         sets["dlp"] = read_scenes(args.dlp)
-    models = {"shipped": Path(args.weights)}
+    # (label, checkpoint, selection): the shipped planner as `multipark plan` runs it, the same
+    # weights with the network's own choice (no safety selection), and the comparison checkpoint
+    models = [("shipped", Path(args.weights), "safety"), ("shipped, best score", Path(args.weights), "score")]
     if args.compare:
-        models[args.compare_label] = Path(args.compare)
+        models.append((args.compare_label, Path(args.compare), "safety"))
     table = {}
     timing = {}
-    for label, ckpt in models.items():
-        planner = LearnedPlanner(ckpt, top_k=2)
-        tag = "shipped" if label == "shipped" else "compare"
+    for label, ckpt, selection in models:
+        planner = LearnedPlanner(ckpt, top_k=args.top_k, selection=selection)
+        tag = {"shipped": "shipped", "shipped, best score": "shipped-score"}.get(label, "compare")
         for name, scenes in sets.items():
             table[(label, name)] = score(planner, scenes, f"{tag}-{name}", run / "eval")
         if tag == "shipped":
@@ -123,7 +127,10 @@ def main() -> None:
              "## Metrics", "",
              "Fixed test suites (`multipark suites`, 200 scenes per difficulty, seed 1001, mixed slot types, never "
              "trained on) and the 125 real Dragon Lake Parking scenes (`dlp`), scored by `multipark evaluate` "
-             "(DESIGN.md §3). Rates are fractions of all scenes.", "",
+             "(DESIGN.md §3). Rates are fractions of all scenes. `shipped` is the planner as `multipark plan` "
+             "runs it: the candidates ranked by safety and quality on the OCC raster the network saw "
+             "(multipark/planner/selection.py); `shipped, best score` takes the network's highest-scoring chain "
+             "instead (`--selection score`).", "",
              "| model | set | " + " | ".join(c[1] for c in COLS) + " |",
              "|---|---|" + "---:|" * len(COLS)]
     for (label, name), m in table.items():
@@ -131,11 +138,11 @@ def main() -> None:
     if timing:
         p, n = np.array(timing["plan"]), np.array(timing["network"])
         lines += ["", "## Inference", "",
-                  f"Batch 1, one thread, {len(p)} normal test scenes, {2 * 2} candidates per scene: whole `plan` "
-                  f"(rasterise, network, path conversion) median {np.median(p):.1f} ms, p95 "
+                  f"Batch 1, one thread, {len(p)} normal test scenes, {2 * args.top_k} candidates per scene: whole "
+                  f"`plan` (rasterise, network, path conversion, candidate selection) median {np.median(p):.1f} ms, p95 "
                   f"{np.percentile(p, 95):.1f} ms; network alone median {np.median(n):.1f} ms, p95 "
                   f"{np.percentile(n, 95):.1f} ms. Machine: {platform.platform()}, {platform.processor() or ''}."]
-    Path(args.out).write_text("\n".join(lines) + "\n")
+    write_bytes_atomic(args.out, ("\n".join(lines) + "\n").encode())
     print("\n".join(lines))
 
 

@@ -44,7 +44,7 @@ def run(args) -> int:
     write_scenes(os.path.join(args.out, "scenes.json"), scenes)
     planners = [("expert", plan_all(scenes, time_limit=5.0, workers=1, progress=True))]
     if DEFAULT_CHECKPOINT.exists():
-        learned = LearnedPlanner(DEFAULT_CHECKPOINT, top_k=2)
+        learned = LearnedPlanner(DEFAULT_CHECKPOINT)
         planners.append(("multipark", [learned.plan(s) for s in scenes]))
     else:
         sys.stdout.write(f"no shipped checkpoint at {DEFAULT_CHECKPOINT}; showing the expert only\n")

@@ -19,6 +19,12 @@ root — are where a car shuffles in and out of a slot: there the cells are fine
 primitives shorter and at full lock (``1/R_min``, not the planning curvature) and the
 clearance needed smaller (``tight_min_clearance``), so the tree can make small moves.
 
+In a tight slot of an ``exit_slot_types`` scene (parallel), the goal tree starts with the slot's
+multi-move exits (:mod:`~multipark.expert.slot_exits`) as chains of nodes, and the nodes where
+they leave the slot shoot to the start before any expansion: the classical back-and-forth
+parallel entry, found in milliseconds where the start lies along the aisle. Where they do not
+connect, the start tree grows at once and the search is greedier (``exit_heuristic_weight``).
+
 Costs come from a :class:`~multipark.expert.costs.CostProfile`; the heuristic is
 :class:`~multipark.expert.heuristic.Heuristic` (Reeds–Shepp cost, grid distance, and the
 coarse :class:`~multipark.expert.lattice.LatticeDistance`); each tree shoots every few
@@ -27,6 +33,7 @@ expansions, every expansion once its heuristic is small.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 import numpy as np
@@ -39,6 +46,7 @@ from multipark.expert.pieces import Piece, merge_pieces, sample_poses
 from multipark.expert.primitives import Primitives
 from multipark.expert.reeds_shepp import rs_words
 from multipark.expert.search_tree import SearchTree
+from multipark.expert.slot_exits import ExitConfig, ExitManoeuvre, exit_manoeuvres
 from multipark.scenes.model import Scene
 
 
@@ -74,6 +82,14 @@ class SearchConfig:
     use_lattice: bool = True  # add the lattice distance to the heuristic ...
     start_tree_lattice: bool = True  # ... of the start tree too
     max_expansions: int = 200_000  # hard cap (both trees) besides the time budget
+    exit_slot_types: tuple[str, ...] = ("parallel",)  # slot types whose goal tree starts with the slot's exits ...
+    exit_max_slack: float = 1.2  # ... where the slot is shorter than the vehicle by less than this [m]
+    exits: ExitConfig = ExitConfig()  # how those exit manoeuvres are driven
+    max_exits: int = 8  # exits added to the goal tree at most, fewest moves first
+    exit_node_spacing: float = 0.5  # nodes along an exit's leaving move [m]
+    exit_shots: int = 16  # shots to the start from exit nodes, cheapest first, before the search proper
+    exit_start_tree_after: int = 0  # start_tree_after where the goal tree has exits (they stand for the slot part)
+    exit_heuristic_weight: float = 2.5  # the profile's heuristic weight is at least this there (greedier)
 
 
 @dataclass
@@ -86,6 +102,7 @@ class SearchResult:
     expansions: int = 0
     time_s: float = 0.0
     reason: str = ""  # why not ok: "time-out", "no path", "expansion limit"
+    from_exit: bool = False  # found by a shot from a slot exit before the search proper
 
 
 class HybridAStar:
@@ -118,6 +135,7 @@ class HybridAStar:
         self._cells = ((c.xy_resolution, c.yaw_bins), (c.tight_xy_resolution, c.tight_yaw_bins))
         self._grids: dict[tuple, GridDistance] = {}
         self._lattices: dict[tuple, LatticeDistance] = {}
+        self._exits: dict[tuple, list[ExitManoeuvre]] = {}
 
     # ------------------------------------------------------------------ shared pieces
     def grid_to(self, point) -> GridDistance:
@@ -139,6 +157,41 @@ class HybridAStar:
                                                   self.scene.bounds, self.radius, to_source=to_source,
                                                   align=np.asarray(other, dtype=float))
         return self._lattices[key]
+
+    def exits(self, goal) -> list[ExitManoeuvre]:
+        """The slot exits from ``goal`` (cached).
+
+        None unless the scene's slot type is in ``exit_slot_types`` and the target slot is a
+        tight one (shorter than the vehicle plus ``exit_max_slack``): a roomier slot is entered
+        in one or two moves, which the search finds quickly by itself.
+        """
+        key = tuple(np.round(np.asarray(goal, dtype=float), 6))
+        if key not in self._exits:
+            found: list[ExitManoeuvre] = []
+            corners = np.asarray(self.scene.target.corners, dtype=float)
+            heading = np.array([np.cos(goal[2]), np.sin(goal[2])])
+            along = float(np.ptp(corners @ heading))  # the slot's length along the parked heading
+            if self.scene.slot_type in self.config.exit_slot_types and \
+                    along < self.scene.vehicle.length + self.config.exit_max_slack:
+                found = exit_manoeuvres(self.checker, self.scene.vehicle, goal, self.scene.target.corners,
+                                        self.config.exits)[: self.config.max_exits]
+            self._exits[key] = found
+        return self._exits[key]
+
+    def _seed_exits(self, back: SearchTree, goal: np.ndarray, start: np.ndarray, profile: CostProfile,
+                    first_gear: int | None) -> tuple[list[Piece], float] | None:
+        """Add the slot's exits to the goal tree and shoot from their leaving moves to the start.
+
+        The shots go from the cheapest ``exit_shots`` nodes by ``g + h``; the first free one is
+        the search's result (the classical multi-move parallel entry), else ``None``.
+        """
+        tail = [i for m in self.exits(goal) for i in back.add_exit(m.pieces, m.tail, self.config.exit_node_spacing)]
+        tail.sort(key=lambda i: back.g[i] + back.h[i])
+        for i in tail[: self.config.exit_shots]:
+            found = self._connect(back, i, None, start, profile, first_gear)
+            if found is not None:
+                return found
+        return None
 
     def _tree(self, root: np.ndarray, other: np.ndarray, direction: int, profile: CostProfile,
               root_gear: int | None = None) -> SearchTree:
@@ -167,13 +220,24 @@ class HybridAStar:
         cfg = self.config
         start = np.asarray(start, dtype=float)
         goal = np.asarray(goal, dtype=float)
+        exits = self.exits(goal)
+        if exits and profile.heuristic_weight < cfg.exit_heuristic_weight:
+            profile = dataclasses.replace(profile, heuristic_weight=cfg.exit_heuristic_weight)
         back = self._tree(goal, start, -1, profile)
         fwd: SearchTree | None = None
         after = 0 if first_gear is not None else cfg.start_tree_after  # a gear rule at the start: grow it at once
+        if exits:
+            after = min(after, cfg.exit_start_tree_after)
 
         def done(ok: bool, reason: str = "", pieces: list[Piece] | None = None, cost: float = np.inf):
             n = back.expansions + (fwd.expansions if fwd is not None else 0)
             return SearchResult(ok, merge_pieces(pieces or []), cost, n, time.perf_counter() - t0, reason)
+
+        found = self._seed_exits(back, goal, start, profile, first_gear)
+        if found is not None:
+            res = done(True, pieces=found[0], cost=found[1])
+            res.from_exit = True
+            return res
 
         while True:
             if time.perf_counter() > deadline:

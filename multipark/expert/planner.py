@@ -4,7 +4,8 @@
 (first) cost profile — falling back to planning at ``R_min`` itself and to the goal variants
 when that finds nothing — and then, within a time share proportional to that first solve,
 plans further combinations: the target leaving the start in the other gear (forward-first
-vs backward-first), the goal variants and the other cost profiles. Every path is smoothed
+vs backward-first), the goal variants and the other cost profiles (until a few of them in a
+row run out of time: where searches are that slow, the first solution is what the scene gets). Every path is smoothed
 and must pass the exact collision check and the kinematic validity checks before it is kept;
 kept paths differ pairwise by at least ``min_distance`` (:mod:`~multipark.expert.diversity`).
 The selected path is the cheapest, under the reference profile, of those that end at the
@@ -47,10 +48,11 @@ class ExpertConfig:
     head_in: bool = True  # nose-in goal variant for perpendicular slots
     max_solutions: int = 6  # most kept paths (selected + candidates)
     min_distance: float = 0.3  # least mean pose distance between kept paths [m]
-    extra_time_factor: float = 1.0  # further solutions may take this multiple of the first solve's time ...
+    extra_time_factor: float = 0.75  # further solutions may take this multiple of the first solve's time ...
     extra_time_min: float = 0.2  # ... but at least this long [s] ...
-    extra_time_max: float = 1.0  # ... and at most this long [s] (always within time_limit)
+    extra_time_max: float = 0.75  # ... and at most this long [s] (always within time_limit)
     extra_job_min: float = 0.05  # one further search gets half the time left for them, at least this [s]
+    extra_max_timeouts: int = 3  # further searches stop after this many time-outs in a row
     reserve: float = 0.05  # time kept back for the last path's checks [s]
 
 
@@ -167,7 +169,7 @@ class ExpertPlanner:
             run.searches += 1
             run.expansions += res.expansions
             run.log.append({"goal": goal.name, "profile": profile.name, "radius_factor": radius_factor,
-                            "first_gear": first_gear, "ok": res.ok, "reason": res.reason,
+                            "first_gear": first_gear, "ok": res.ok, "reason": res.reason, "from_exit": res.from_exit,
                             "expansions": res.expansions, "time_s": round(res.time_s, 4)})
             if not res.ok:
                 return None, res.reason
@@ -201,12 +203,15 @@ class ExpertPlanner:
         now = time.perf_counter()
         share = min(max(cfg.extra_time_min, cfg.extra_time_factor * (now - run.t0)), cfg.extra_time_max)
         until = min(deadline, now + share)
+        timeouts = 0
         for goal, profile, gear in self._extra_jobs(goals, first):
-            if len(solutions) >= cfg.max_solutions or time.perf_counter() >= until:
+            if len(solutions) >= cfg.max_solutions or time.perf_counter() >= until or \
+                    timeouts >= cfg.extra_max_timeouts:
                 break
             now = time.perf_counter()
             job_until = min(until, now + max(cfg.extra_job_min, 0.5 * (until - now)))  # no job takes it all
-            sol, _ = attempt(goal, profile, job_until, first_gear=gear)
+            sol, why = attempt(goal, profile, job_until, first_gear=gear)
+            timeouts = timeouts + 1 if why == "time-out" else 0
             if sol is not None and is_distinct(sol.path, [s.path for s in solutions], cfg.min_distance):
                 solutions.append(sol)
         return solutions, None

@@ -18,6 +18,7 @@ from multipark.expert.costs import CostProfile
 from multipark.expert.pieces import Piece
 from multipark.expert.primitives import Primitives
 from multipark.expert.reeds_shepp import rs_length
+from multipark.geometry.integrate import exact_arc
 from multipark.geometry.se2 import compose, wrap_angle
 
 _TWO_PI = 2.0 * np.pi
@@ -80,12 +81,19 @@ class SearchTree:
         return (int(np.floor(pose[0] / r)), int(np.floor(pose[1] / r)),
                 int(np.floor((pose[2] % _TWO_PI) / _TWO_PI * b)) % b, gear, tight)
 
+    def _beaten(self, key: tuple, g: float) -> bool:
+        """Whether cell ``key`` is closed or holds a node as cheap as ``g``."""
+        return key in self.closed or g >= self.best.get(key, np.inf) - 1e-9
+
     def _add(self, pose: np.ndarray, g: float, parent: int, piece: Piece | None, h: float, tight: bool,
-             gear: int) -> None:
+             gear: int, force: bool = False) -> int | None:
+        """Add a node unless its cell holds a cheaper one (``force``: add it anyway); its index or ``None``."""
         key = self._key(pose, gear, tight)
-        if key in self.closed or g >= self.best.get(key, np.inf) - 1e-9:
-            return
-        self.best[key] = g
+        cheaper = self._beaten(key, g)
+        if cheaper and not force:
+            return None
+        if not cheaper:
+            self.best[key] = g
         n = len(self.poses)
         self.poses.append(pose)
         self.g.append(g)
@@ -97,6 +105,7 @@ class SearchTree:
         self.buckets.setdefault((int(np.floor(pose[0] / self.bucket)), int(np.floor(pose[1] / self.bucket))),
                                 []).append(n)
         heapq.heappush(self.heap, (g + self.profile.heuristic_weight * h, n))
+        return n
 
     def __len__(self) -> int:
         return len(self.poses)
@@ -145,11 +154,61 @@ class SearchTree:
         if prev is not None:
             switch = (gears > 0) != (prev[0] > 0)
             cost = cost + np.where(switch, p.gear_switch, p.steer_change * np.abs(curvs - prev[1]) / self.kappa)
-        h = self.heuristic(child)
-        for c in range(len(ks)):
+        # the heuristic (the costly part) only for children that a cheaper node does not already beat
+        new = [c for c in range(len(ks)) if not self._beaten(
+            self._key(child[c], int(gears[c]), bool(child_tight[c])), float(cost[c]))]
+        if not new:
+            return
+        h = self.heuristic(child[new])
+        for n, c in enumerate(new):
             gc = int(gears[c])
-            self._add(child[c], float(cost[c]), i, (float(gc * length[c]), float(curvs[c])), float(h[c]),
+            self._add(child[c], float(cost[c]), i, (float(gc * length[c]), float(curvs[c])), float(h[n]),
                       bool(child_tight[c]), gc)
+
+    def add_exit(self, pieces: list[Piece], tail: list[Piece], spacing: float) -> list[int]:
+        """Add a manoeuvre driven out of the root (a goal tree's slot exit) as a chain of nodes.
+
+        The exit is driven from the root, ``pieces`` then ``tail``; the nodes are the poses from
+        which the real (parking) motion, the exit driven backward, reaches the root. A node ends
+        each of ``pieces``, and along ``tail`` there is one every ``spacing`` and at each
+        piece's end. Nodes go in even where a cheaper node holds their cell, so that the chain
+        stays whole (only the cheaper one is expanded).
+
+        Returns:
+            The indices of the nodes out of the slot (the last of ``pieces`` and those along
+            ``tail``), where shots may connect.
+        """
+        if self.direction > 0:
+            raise ValueError("exit manoeuvres belong to a tree grown from the goal")
+        pose = self.poses[1]  # the root's tight twin: the exit starts boxed in
+        steps: list[Piece] = []  # exit driving order, one per node
+        poses = []
+        for k, (length, kappa) in enumerate(list(pieces) + list(tail)):
+            total = abs(length)
+            ends = [total] if k < len(pieces) else list(np.arange(spacing, total - 1e-6, spacing)) + [total]
+            done = 0.0
+            for e in ends:
+                steps.append((float(np.sign(length) * (e - done)), float(kappa)))
+                pose = exact_arc(pose, steps[-1][0], kappa)
+                poses.append(pose)
+                done = e
+        if not steps:
+            return []
+        q = np.stack(poses)
+        q[:, 2] = wrap_angle(q[:, 2])
+        tight = self.checker.clearance(q) < self.tight_clearance
+        h = self.heuristic(q)
+        first_out = len(pieces) - 1  # nodes from here on are out of the slot
+        parent, out = 1, []
+        for n, (length, kappa) in enumerate(steps):
+            real = (-length, kappa)  # the parking drives the exit backward
+            g = self.g[parent] + self.profile.step_cost(real[0], kappa, self.kappa) + \
+                self.profile.joint_cost(real, self.piece[parent], self.kappa)
+            parent = self._add(q[n], g, parent, real, float(h[n]), bool(tight[n]), 1 if real[0] > 0 else -1,
+                               force=True)
+            if n >= first_out:
+                out.append(parent)
+        return out
 
     # ------------------------------------------------------------------ paths
     def path_pieces(self, i: int) -> list[Piece]:
