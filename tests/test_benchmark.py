@@ -147,7 +147,12 @@ def test_missing_runs_leave_their_tables_pending(root, capsys):
     assert not (out / "runs").exists() and not (out / "tables" / "table_I.md").exists()
     assert (out / "metrics" / "expert" / "normal.json").exists()  # the expert's row is done
     results = (out / "results.md").read_text()
-    assert "Pending; missing: onlyreg/normal" in results and "DLP scenes skipped" in results
+    assert "DLP scenes skipped" in results
+    # Table I shows the expert's finished row, the missing ones as "–"; Table IV has no row yet
+    table_i = results[results.index("### Table I:"):results.index("### Table IV:")]
+    assert 'Pending ("–" cells); missing: onlyreg/normal' in table_i and "| Expert" in table_i
+    table_iv = results[results.index("### Table IV:"):]
+    assert "Pending; missing:" in table_iv and "| –" not in table_iv.split("## Figure")[0]
 
 
 @pytest.mark.parametrize("change, words", [

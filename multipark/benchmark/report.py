@@ -177,6 +177,9 @@ def render(*, command: str, spec: BenchmarkSpec, runs: list[Run], layout: Layout
     for t in tables.values():
         if t.complete:
             lines += [t.markdown("###").rstrip(), ""]
+        elif any(any(c != "–" for c in row[1:]) for b in t.blocks for row in b.rows):
+            # partly done: the finished rows as they stand ("–" where a run is missing)
+            lines += [t.markdown("###").rstrip(), "", f"Pending (\"–\" cells); missing: {', '.join(t.missing)}.", ""]
         else:
             lines += [f"### Table {t.id}: {t.title}", "", f"Pending; missing: {', '.join(t.missing)}.", ""]
     lines += ["## Figure", ""]
