@@ -47,6 +47,17 @@ def plan_file_dict(scene: Scene) -> dict:
     return PlanFile(planner="test", plans=[straight_plan(scene)]).to_dict()
 
 
+def write_scene_and_plans(folder) -> tuple:
+    """``folder/scenes.json`` (one :func:`scene_dict`) and ``folder/plans.json`` (its straight plan)."""
+    import json
+
+    s = folder / "scenes.json"
+    s.write_text(json.dumps({"version": 1, "scenes": [scene_dict()]}))
+    p = folder / "plans.json"
+    p.write_text(json.dumps(plan_file_dict(simple_scene())))
+    return s, p
+
+
 def run_cli(capsys, *argv) -> tuple[int, str, str]:
     """Run the command line in-process; returns (exit code, stdout, stderr)."""
     from multipark.cli.main import main

@@ -6,17 +6,13 @@ import sys
 
 import pytest
 
-from tests.helpers import assert_one_line_error, plan_file_dict, scene_dict, simple_scene
+from tests.helpers import assert_one_line_error, plan_file_dict, scene_dict, simple_scene, write_scene_and_plans
 from tests.helpers import run_cli as run
 
 
 @pytest.fixture
 def files(tmp_path):
-    s = tmp_path / "scenes.json"
-    s.write_text(json.dumps({"version": 1, "scenes": [scene_dict()]}))
-    p = tmp_path / "plans.json"
-    p.write_text(json.dumps(plan_file_dict(simple_scene())))
-    return s, p
+    return write_scene_and_plans(tmp_path)
 
 
 def test_scenes_writes_valid_file(capsys, tmp_path):

@@ -5,13 +5,11 @@ file runs in a few seconds. Each test runs in its own temporary working director
 training config names its dataset directories there.
 """
 
-import json
-
 import pytest
 import torch
 import yaml
 
-from tests.helpers import assert_one_line_error, plan_file_dict, scene_dict, simple_scene
+from tests.helpers import assert_one_line_error, write_scene_and_plans
 from tests.helpers import run_cli as run
 
 TINY_MODEL = {"encoder_channels": [4, 8, 8], "d_model": 16, "n_heads": 2, "n_dec_layers": 1, "ffn_dim": 32}
@@ -33,10 +31,7 @@ def _in_tmp(tmp_path, monkeypatch):
 @pytest.fixture
 def files(tmp_path):
     """A scene file, its plan file, an empty scene file, a text file and a folder."""
-    s = tmp_path / "scenes.json"
-    s.write_text(json.dumps({"version": 1, "scenes": [scene_dict()]}))
-    p = tmp_path / "plans.json"
-    p.write_text(json.dumps(plan_file_dict(simple_scene())))
+    s, p = write_scene_and_plans(tmp_path)
     empty = tmp_path / "empty.json"
     empty.write_text('{"version": 1, "scenes": []}')
     text = tmp_path / "notes.txt"
