@@ -1,4 +1,4 @@
-"""Benchmark of the expert planner, per difficulty × slot type, on one core.
+"""Benchmark of the expert planner, per difficulty × slot type, one core per scene.
 
 For each cell, ``--n`` scenes are generated (``generate_scenes(difficulty, slot_type, n, seed)``)
 and planned with :class:`multipark.expert.ExpertPlanner`; the DLP scenes are planned too when
@@ -7,6 +7,8 @@ cover rate > 0.9, no collision, a valid path — and a plan time within ``--time
 median and p95 planning time, mean gear shifts and path length of successful plans, mean
 distinct solutions per scene (selected path + candidates), and the share of emitted
 candidate paths that pass the same checks. Prints a Markdown table with machine information.
+``--workers K`` plans K scenes at once in separate single-threaded processes (use no more than
+the machine has cores, or the times measure the contention).
 
     python benchmarks/bench_expert.py --n 10 --time-limit 5 --seed 0
 """
@@ -19,9 +21,11 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")  # one core, before numpy loads
 
 import argparse  # noqa: E402
+import multiprocessing  # noqa: E402
 import platform  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
+from functools import partial  # noqa: E402
 
 import numpy as np  # noqa: E402
 
@@ -52,31 +56,44 @@ def _candidate_ok(scene: Scene, path, exact: ExactCollisionChecker) -> bool:
             and cover_rate(scene, path.final_pose()) > 0.9)
 
 
-def run_cell(name: str, scenes: list[Scene], planner: ExpertPlanner, verbose: bool) -> dict:
-    """Plan and score every scene of one cell."""
+def _evaluate(scene: Scene, time_limit: float) -> dict:
+    """Plan one scene with a fresh expert and score it (a top-level function for worker processes)."""
+    planner = ExpertPlanner(time_limit=time_limit)
+    plan = planner.plan(scene)
+    m = score_plan(scene, plan)
+    t = plan.time_ms / 1e3
+    good = bool(m["success"]) and t <= time_limit
+    out = {"id": scene.id, "time": t, "good": good, "shifts": m["gear_shifts"], "length": m["path_length"],
+           "solutions": (1 + len(plan.candidates)) if plan.ok else 0, "candidates": len(plan.candidates),
+           "candidates_good": 0,
+           "failure": "" if good else (plan.error or "; ".join(m.get("problems") or []) or "not a success")}
+    if plan.candidates:
+        exact = ExactCollisionChecker(scene)
+        out["candidates_good"] = sum(_candidate_ok(scene, c.path, exact) for c in plan.candidates)
+    return out
+
+
+def run_cell(name: str, scenes: list[Scene], time_limit: float, verbose: bool, pool=None) -> dict:
+    """Plan and score every scene of one cell (in ``pool``'s worker processes when given)."""
+    work = partial(_evaluate, time_limit=time_limit)
+    results = pool.imap(work, scenes) if pool is not None else map(work, scenes)
     times, ok, shifts, lengths, sols = [], [], [], [], []
     cand_total = cand_good = 0
     failures = []
-    for scene in scenes:
-        plan = planner.plan(scene)
-        m = score_plan(scene, plan)
-        t = plan.time_ms / 1e3
-        times.append(t)
-        good = bool(m["success"]) and t <= planner.config.time_limit
-        ok.append(good)
-        if good:
-            shifts.append(m["gear_shifts"])
-            lengths.append(m["path_length"])
+    for r in results:
+        times.append(r["time"])
+        ok.append(r["good"])
+        if r["good"]:
+            shifts.append(r["shifts"])
+            lengths.append(r["length"])
         else:
-            failures.append(f"{scene.id}: {plan.error or '; '.join(m.get('problems') or []) or 'not a success'}")
-        sols.append((1 + len(plan.candidates)) if plan.ok else 0)
-        if plan.candidates:
-            exact = ExactCollisionChecker(scene)
-            cand_total += len(plan.candidates)
-            cand_good += sum(_candidate_ok(scene, c.path, exact) for c in plan.candidates)
+            failures.append(f"{r['id']}: {r['failure']}")
+        sols.append(r["solutions"])
+        cand_total += r["candidates"]
+        cand_good += r["candidates_good"]
         if verbose:
-            print(f"  {scene.id}: {'ok' if good else 'FAIL'} {t:.3f} s {sols[-1]} paths", file=sys.stderr,
-                  flush=True)
+            print(f"  {r['id']}: {'ok' if r['good'] else 'FAIL'} {r['time']:.3f} s {r['solutions']} paths",
+                  file=sys.stderr, flush=True)
     return {
         "cell": name, "scenes": len(scenes), "success": float(np.mean(ok)) if ok else float("nan"),
         "median_s": float(np.median(times)) if times else float("nan"),
@@ -117,25 +134,32 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--dlp-n", type=int, default=0, help="plan only the first N DLP scenes (0: all)")
     ap.add_argument("--out", default="", help="also write the Markdown report to this file")
     ap.add_argument("--verbose", action="store_true", help="one line per scene on stderr")
+    ap.add_argument("--workers", type=int, default=1,
+                    help="worker processes, each planning one scene at a time on one core (default 1)")
     args = ap.parse_args(argv)
-    if args.n <= 0 or args.time_limit <= 0:
-        ap.error("--n and --time-limit must be positive")
+    if args.n <= 0 or args.time_limit <= 0 or args.workers <= 0:
+        ap.error("--n, --time-limit and --workers must be positive")
 
     from multipark.scenes.generator import generate_scenes
 
-    planner = ExpertPlanner(time_limit=args.time_limit)
     rows = []
     t0 = time.perf_counter()
-    for d in [x for x in args.difficulties.split(",") if x]:
-        for t in [x for x in args.types.split(",") if x]:
-            scenes = generate_scenes(d, t, args.n, args.seed)
-            rows.append(run_cell(f"{d} / {t}", scenes, planner, args.verbose))
-            print(format_rows(rows[-1:]).splitlines()[-1], file=sys.stderr, flush=True)
-    if args.dlp and os.path.exists(args.dlp):
-        scenes = read_scenes(args.dlp)
-        if args.dlp_n > 0:
-            scenes = scenes[: args.dlp_n]
-        rows.append(run_cell("real / DLP", scenes, planner, args.verbose))
+    pool = multiprocessing.get_context("fork").Pool(args.workers) if args.workers > 1 else None
+    try:
+        for d in [x for x in args.difficulties.split(",") if x]:
+            for t in [x for x in args.types.split(",") if x]:
+                scenes = generate_scenes(d, t, args.n, args.seed)
+                rows.append(run_cell(f"{d} / {t}", scenes, args.time_limit, args.verbose, pool))
+                print(format_rows(rows[-1:]).splitlines()[-1], file=sys.stderr, flush=True)
+        if args.dlp and os.path.exists(args.dlp):
+            scenes = read_scenes(args.dlp)
+            if args.dlp_n > 0:
+                scenes = scenes[: args.dlp_n]
+            rows.append(run_cell("real / DLP", scenes, args.time_limit, args.verbose, pool))
+    finally:
+        if pool is not None:
+            pool.close()
+            pool.join()
     wall = time.perf_counter() - t0
     command = " ".join([os.path.relpath(sys.argv[0])] + (argv if argv is not None else sys.argv[1:]))
     report = [
@@ -143,7 +167,8 @@ def main(argv: list[str] | None = None) -> int:
         f"- command: `python {command}`",
         f"- scenes: `generate_scenes(difficulty, slot_type, {args.n}, seed={args.seed})` per cell"
         + (f"; DLP: `{os.path.normpath(args.dlp)}`" if args.dlp and os.path.exists(args.dlp) else ""),
-        f"- budget: {args.time_limit:g} s per scene, one process, BLAS threads 1",
+        f"- budget: {args.time_limit:g} s per scene, one scene per process, "
+        f"{args.workers} process{'es' if args.workers > 1 else ''} at once, BLAS threads 1",
         f"- machine: {_cpu_name()}, {os.cpu_count()} logical CPUs, Python {platform.python_version()}, "
         f"numpy {np.__version__}, {platform.system()} {platform.release()}",
         f"- wall time: {wall:.0f} s", "",

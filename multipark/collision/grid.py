@@ -114,19 +114,36 @@ class GridCollisionChecker:
         self.occupancy = touch_polygons(self.grid, scene.obstacle_polygons())
         self.esdf = signed_distance(self.occupancy, self.resolution)
         self.samples, self.sample_depth = footprint_cover(self.vehicle, 0.25 * self.resolution)
+        self._flat = self.esdf.astype(np.float64).ravel()  # the ESDF for the inlined bilinear lookup
 
     def distance(self, points) -> np.ndarray:
         """ESDF [m] at world points ``(..., 2)`` → ``(...)`` (border values past the grid)."""
         return bilinear_pixels(self.esdf, self.grid.local_to_pixel(points))
 
     def _clearances(self, poses) -> tuple[np.ndarray, np.ndarray | None]:
-        """Obstacle clearance ``(N,)`` and, when bounds count, bounds clearance ``(N,)``."""
+        """Obstacle clearance ``(N,)`` and, when bounds count, bounds clearance ``(N,)``.
+
+        The ESDF lookup is :func:`~multipark.bev.raster.bilinear_pixels` inlined for the
+        axis-aligned world grid (the search spends much of its time here).
+        """
         p = np.asarray(poses, dtype=float).reshape(-1, 3)
         c, s = np.cos(p[:, 2:3]), np.sin(p[:, 2:3])
         bx, by = self.samples[:, 0], self.samples[:, 1]
-        x = p[:, 0:1] + c * bx - s * by  # (N, S)
-        y = p[:, 1:2] + s * bx + c * by
-        values = bilinear_pixels(self.esdf, self.grid.local_to_pixel(np.stack([x, y], axis=-1)))
+        g = self.grid
+        r, half = g.resolution, 0.5 * g.resolution
+        h, w = self.esdf.shape
+        # pixel coordinates of the footprint samples, (N, S): row along y, column along x
+        fi = np.clip((p[:, 1:2] + s * bx + c * by - (g.y_min + half)) / r, 0.0, h - 1.0)
+        fj = np.clip((p[:, 0:1] + c * bx - s * by - (g.x_min + half)) / r, 0.0, w - 1.0)
+        i0 = np.minimum(fi.astype(np.int64), h - 2)
+        j0 = np.minimum(fj.astype(np.int64), w - 2)
+        fi -= i0
+        fj -= j0
+        k = i0 * w + j0
+        v = self._flat
+        a, b, cc, d = v[k], v[k + 1], v[k + w], v[k + w + 1]
+        top = a + (b - a) * fj
+        values = top + (cc + (d - cc) * fj - top) * fi
         obstacle = (values - self.sample_depth).min(axis=1)
         if not self.out_of_bounds_is_collision:
             return obstacle, None

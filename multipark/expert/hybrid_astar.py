@@ -25,6 +25,13 @@ they leave the slot shoot to the start before any expansion: the classical back-
 parallel entry, found in milliseconds where the start lies along the aisle. Where they do not
 connect, the start tree grows at once and the search is greedier (``exit_heuristic_weight``).
 
+A start that faces away from the parked heading (a parallel slot is parked along the aisle,
+and the car drives the other way) must turn round in the aisle first, and neither the grid nor
+the Reeds–Shepp heuristic sees that the aisle is too narrow to turn in. There the search first
+plans, briefly, from the ends of the start's greedy K-turns
+(:mod:`~multipark.expert.turnarounds`), and the search proper, where none of those plans
+succeeds, has the K-turns in its start tree.
+
 Costs come from a :class:`~multipark.expert.costs.CostProfile`; the heuristic is
 :class:`~multipark.expert.heuristic.Heuristic` (Reeds–Shepp cost, grid distance, and the
 coarse :class:`~multipark.expert.lattice.LatticeDistance`); each tree shoots every few
@@ -42,11 +49,13 @@ from multipark.expert.clearance import ClearanceQuery
 from multipark.expert.costs import CostProfile
 from multipark.expert.heuristic import GridDistance, Heuristic
 from multipark.expert.lattice import LatticeDistance
-from multipark.expert.pieces import Piece, merge_pieces, sample_poses
+from multipark.expert.pieces import Piece, end_pose, merge_pieces, sample_poses
 from multipark.expert.primitives import Primitives
-from multipark.expert.reeds_shepp import rs_words
+from multipark.expert.reeds_shepp import rs_length, rs_words
 from multipark.expert.search_tree import SearchTree
 from multipark.expert.slot_exits import ExitConfig, ExitManoeuvre, exit_manoeuvres
+from multipark.expert.turnarounds import TurnConfig, TurnManoeuvre, turnarounds
+from multipark.geometry.se2 import wrap_angle
 from multipark.scenes.model import Scene
 
 
@@ -90,6 +99,11 @@ class SearchConfig:
     exit_shots: int = 16  # shots to the start from exit nodes, cheapest first, before the search proper
     exit_start_tree_after: int = 0  # start_tree_after where the goal tree has exits (they stand for the slot part)
     exit_heuristic_weight: float = 2.5  # the profile's heuristic weight is at least this there (greedier)
+    turns: TurnConfig | None = TurnConfig()  # K-turns seeding the start tree where the start faces away (None: off)
+    turn_node_spacing: float = 0.5  # nodes along a K-turn's last move [m]
+    turn_shots: int = 24  # shots from K-turn nodes to the goal tree's nodes out of the slot, cheapest first
+    turn_tries: int = 6  # K-turns whose ends are planned from before the search proper ...
+    turn_time: float = 0.3  # ... each for at most this long [s] (from a good end the search is quick)
 
 
 @dataclass
@@ -103,6 +117,7 @@ class SearchResult:
     time_s: float = 0.0
     reason: str = ""  # why not ok: "time-out", "no path", "expansion limit"
     from_exit: bool = False  # found by a shot from a slot exit before the search proper
+    from_turn: bool = False  # found from the end of a K-turn of the start (a start facing away)
 
 
 class HybridAStar:
@@ -136,6 +151,7 @@ class HybridAStar:
         self._grids: dict[tuple, GridDistance] = {}
         self._lattices: dict[tuple, LatticeDistance] = {}
         self._exits: dict[tuple, list[ExitManoeuvre]] = {}
+        self._turns: dict[tuple, list[TurnManoeuvre]] = {}
 
     # ------------------------------------------------------------------ shared pieces
     def grid_to(self, point) -> GridDistance:
@@ -178,20 +194,58 @@ class HybridAStar:
             self._exits[key] = found
         return self._exits[key]
 
-    def _seed_exits(self, back: SearchTree, goal: np.ndarray, start: np.ndarray, profile: CostProfile,
+    def turns(self, start, goal) -> list[TurnManoeuvre]:
+        """The K-turns from ``start`` to the heading of ``goal`` (cached; none unless the start faces away)."""
+        key = tuple(np.round(np.r_[np.asarray(start, dtype=float), np.asarray(goal, dtype=float)[2]], 6))
+        if key not in self._turns:
+            cfg = self.config.turns
+            self._turns[key] = [] if cfg is None else turnarounds(self.checker, self.scene.vehicle, start, goal, cfg)
+        return self._turns[key]
+
+    def _seed_turns(self, fwd: SearchTree, back: SearchTree, start: np.ndarray, goal: np.ndarray,
+                    exit_nodes: list[int], profile: CostProfile,
                     first_gear: int | None) -> tuple[list[Piece], float] | None:
+        """Add the start's K-turns to the start tree and shoot from them to the goal tree.
+
+        The shots go from every node along each K-turn's last move to the goal tree's nodes out
+        of the slot (its root where it has no exits), the cheapest ``turn_shots`` pairs by
+        ``g + RS length + g``; the first free one is the result, else ``None``.
+        """
+        turns = [m for m in self.turns(start, goal)
+                 if first_gear is None or (m.pieces[0][0] > 0) == (first_gear > 0)]
+        if not turns:
+            return None
+        ends = [i for m in turns for i in fwd.add_lead(m.pieces, self.config.turn_node_spacing)]
+        targets = exit_nodes or [0]
+        a = np.stack([fwd.poses[i] for i in ends])
+        pairs = []
+        for j in targets:
+            est = np.asarray([fwd.g[i] for i in ends]) + back.g[j] + rs_length(a, back.poses[j], self.radius)
+            pairs += [(float(e), i, j) for e, i in zip(est, ends)]
+        pairs.sort()
+        for _, i, j in pairs[: self.config.turn_shots]:
+            found = self._connect(fwd, i, back, start, profile, first_gear, targets=[j])
+            if found is not None:
+                return found
+        return None
+
+    def _seed_exits(self, back: SearchTree, goal: np.ndarray, start: np.ndarray, profile: CostProfile,
+                    first_gear: int | None) -> tuple[tuple[list[Piece], float] | None, list[int]]:
         """Add the slot's exits to the goal tree and shoot from their leaving moves to the start.
 
         The shots go from the cheapest ``exit_shots`` nodes by ``g + h``; the first free one is
         the search's result (the classical multi-move parallel entry), else ``None``.
+
+        Returns:
+            ``(result or None, the exits' nodes out of the slot)``.
         """
         tail = [i for m in self.exits(goal) for i in back.add_exit(m.pieces, m.tail, self.config.exit_node_spacing)]
         tail.sort(key=lambda i: back.g[i] + back.h[i])
         for i in tail[: self.config.exit_shots]:
             found = self._connect(back, i, None, start, profile, first_gear)
             if found is not None:
-                return found
-        return None
+                return found, tail
+        return None, tail
 
     def _tree(self, root: np.ndarray, other: np.ndarray, direction: int, profile: CostProfile,
               root_gear: int | None = None) -> SearchTree:
@@ -206,6 +260,13 @@ class HybridAStar:
                first_gear: int | None = None) -> SearchResult:
         """Find a path from ``start`` to ``goal``.
 
+        Where the start faces away from the goal heading and K-turns exist (:meth:`turns`),
+        the search first plans from the end of each K-turn in turn (cheapest first, counting the
+        Reeds–Shepp length on to the goal), each try for at most ``turn_time``: the car turns
+        round, then parks as from an ordinary start. When none of them finds a path, the search
+        proper runs from the start for the rest of the time, its start tree seeded with the
+        K-turns.
+
         Args:
             start, goal: ``(3,)`` poses (the caller checks that both are free).
             profile: the cost weights.
@@ -216,6 +277,34 @@ class HybridAStar:
         Returns:
             The result; ``pieces`` drive from ``start`` to ``goal`` (up to round-off).
         """
+        t0 = time.perf_counter()
+        cfg = self.config
+        start = np.asarray(start, dtype=float)
+        turns = [(m, end_pose(start, m.pieces)) for m in self.turns(start, goal)
+                 if first_gear is None or (m.pieces[0][0] > 0) == (first_gear > 0)]
+        # the K-turns by their cost plus the Reeds-Shepp length on to the goal, cheapest first
+        turns.sort(key=lambda t: profile.pieces_cost(t[0].pieces, self.kappa) +
+                   float(rs_length(t[1], np.asarray(goal, dtype=float), self.radius)))
+        expansions = 0
+        for m, end in turns[: cfg.turn_tries]:
+            now = time.perf_counter()
+            if now >= deadline:
+                break
+            end[2] = wrap_angle(end[2])
+            sub = self._search(end, goal, profile, min(deadline, now + cfg.turn_time), None)
+            expansions += sub.expansions
+            if sub.ok:
+                pieces = merge_pieces(list(m.pieces) + sub.pieces)
+                return SearchResult(True, pieces, profile.pieces_cost(pieces, self.kappa), expansions,
+                                    time.perf_counter() - t0, from_turn=True)
+        res = self._search(start, goal, profile, deadline, first_gear)
+        res.expansions += expansions
+        res.time_s = time.perf_counter() - t0
+        return res
+
+    def _search(self, start, goal, profile: CostProfile, deadline: float,
+                first_gear: int | None) -> SearchResult:
+        """The search proper (:meth:`search`, without the plans from the K-turns' ends)."""
         t0 = time.perf_counter()
         cfg = self.config
         start = np.asarray(start, dtype=float)
@@ -233,7 +322,7 @@ class HybridAStar:
             n = back.expansions + (fwd.expansions if fwd is not None else 0)
             return SearchResult(ok, merge_pieces(pieces or []), cost, n, time.perf_counter() - t0, reason)
 
-        found = self._seed_exits(back, goal, start, profile, first_gear)
+        found, exit_nodes = self._seed_exits(back, goal, start, profile, first_gear)
         if found is not None:
             res = done(True, pieces=found[0], cost=found[1])
             res.from_exit = True
@@ -246,6 +335,9 @@ class HybridAStar:
                 return done(False, "expansion limit")
             if fwd is None and (back.expansions >= after or back.exhausted):
                 fwd = self._tree(start, goal, 1, profile, root_gear=first_gear)
+                found = self._seed_turns(fwd, back, start, goal, exit_nodes, profile, first_gear)
+                if found is not None:
+                    return done(True, pieces=found[0], cost=found[1])
             use_fwd = fwd is not None and not fwd.exhausted and (
                 back.exhausted or fwd.expansions < cfg.start_tree_share * (back.expansions - after))
             tree = fwd if use_fwd else back
@@ -264,7 +356,8 @@ class HybridAStar:
             tree.expand(i)
 
     def _connect(self, tree: SearchTree, i: int, other: SearchTree | None, start: np.ndarray,
-                 profile: CostProfile, first_gear: int | None = None) -> tuple[list[Piece], float] | None:
+                 profile: CostProfile, first_gear: int | None = None,
+                 targets: list[int] | None = None) -> tuple[list[Piece], float] | None:
         """Reeds–Shepp shots from node ``i`` of ``tree`` to the other tree (and to the start).
 
         The words to every candidate end are ranked by total path cost; the best
@@ -272,13 +365,15 @@ class HybridAStar:
         one batch, and the survivors, cheapest first, the full check.
 
         With ``first_gear``, a word that leaves the start itself must begin in that gear.
+        ``targets``: these nodes of ``other`` instead of the nearest ones.
 
         Returns:
             ``(pieces from start to goal, cost)`` for the first word that is free, or ``None``.
         """
         cfg = self.config
         pose = tree.poses[i]
-        targets = [] if other is None else other.nearest(pose, self.radius, cfg.connect_candidates)
+        if targets is None:
+            targets = [] if other is None else other.nearest(pose, self.radius, cfg.connect_candidates)
         if tree.direction < 0 and (other is None or 0 not in targets):
             targets = [-1] + targets  # the start itself, before any forward tree node
         k_ = self.kappa

@@ -7,6 +7,8 @@ piece from pose ``p`` ends at ``exact_arc(p, length, curvature)``.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from multipark.geometry.integrate import exact_arc
@@ -68,11 +70,30 @@ def sample_pieces(start, pieces: list[Piece], step: float) -> list[tuple[int, np
 
 
 def sample_poses(start, pieces: list[Piece], step: float) -> np.ndarray:
-    """All poses of :func:`sample_pieces` in one ``(N, 3)`` array (joints once)."""
-    segs = sample_pieces(start, pieces, step)
-    if not segs:
-        return np.asarray(start, dtype=float).reshape(1, 3)
-    return np.concatenate([segs[0][1]] + [p[1:] for _, p in segs[1:]], axis=0)
+    """All poses of :func:`sample_pieces` in one ``(N, 3)`` array (joints once).
+
+    The same poses as concatenating :func:`sample_pieces`' segments, computed in one vectorised
+    arc evaluation (the search calls this for every shot it checks).
+    """
+    x, y, psi = (float(v) for v in np.asarray(start, dtype=float)[:3])
+    rows = []  # (x, y, psi, length, kappa, n) per non-empty piece
+    for length, kappa in pieces:
+        if abs(length) < 1e-12:
+            continue
+        n = max(int(np.ceil(abs(length) / step - 1e-9)), 1)
+        rows.append((x, y, psi, length, kappa, n))
+        half = 0.5 * length * kappa
+        chord = length * (math.sin(half) / half if abs(half) > 1e-12 else 1.0)
+        x, y, psi = x + chord * math.cos(psi + half), y + chord * math.sin(psi + half), psi + 2.0 * half
+    first = np.array([[float(v) for v in np.asarray(start, dtype=float)[:3]]])
+    if not rows:
+        return first
+    table = np.asarray(rows, dtype=float)
+    counts = table[:, 5].astype(int)
+    idx = np.repeat(np.arange(len(rows)), counts)
+    local = np.arange(len(idx)) - np.repeat(np.cumsum(counts) - counts, counts) + 1.0
+    s = table[idx, 3] * local / table[idx, 5]
+    return np.concatenate([first, exact_arc(table[idx, :3], s, table[idx, 4])], axis=0)
 
 
 def split_gears(pieces: list[Piece]) -> list[list[Piece]]:

@@ -170,6 +170,7 @@ class ExpertPlanner:
             run.expansions += res.expansions
             run.log.append({"goal": goal.name, "profile": profile.name, "radius_factor": radius_factor,
                             "first_gear": first_gear, "ok": res.ok, "reason": res.reason, "from_exit": res.from_exit,
+                            "from_turn": res.from_turn,
                             "expansions": res.expansions, "time_s": round(res.time_s, 4)})
             if not res.ok:
                 return None, res.reason

@@ -210,6 +210,47 @@ class SearchTree:
                 out.append(parent)
         return out
 
+    def add_lead(self, pieces: list[Piece], spacing: float) -> list[int]:
+        """Add a manoeuvre driven from the root (a start tree's K-turn) as a chain of nodes.
+
+        A node ends each piece but the last, along which there is one every ``spacing`` and at
+        its end. As in :meth:`add_exit`, nodes go in even where a cheaper node holds their cell.
+
+        Returns:
+            The indices of the nodes along the last piece (the car turned round), where shots
+            may connect.
+        """
+        if self.direction < 0:
+            raise ValueError("a lead manoeuvre belongs to a tree grown from the start")
+        if not pieces:
+            return []
+        steps: list[Piece] = []
+        poses = []
+        pose = self.poses[0]
+        for k, (length, kappa) in enumerate(pieces):
+            total = abs(length)
+            ends = [total] if k < len(pieces) - 1 else list(np.arange(spacing, total - 1e-6, spacing)) + [total]
+            done = 0.0
+            for e in ends:
+                steps.append((float(np.sign(length) * (e - done)), float(kappa)))
+                pose = exact_arc(pose, steps[-1][0], kappa)
+                poses.append(pose)
+                done = e
+        q = np.stack(poses)
+        q[:, 2] = wrap_angle(q[:, 2])
+        tight = self.checker.clearance(q) < self.tight_clearance
+        h = self.heuristic(q)
+        first_last = len(steps) - (len(np.arange(spacing, abs(pieces[-1][0]) - 1e-6, spacing)) + 1)
+        parent, out = 0, []
+        for n, piece in enumerate(steps):
+            g = self.g[parent] + self.profile.step_cost(piece[0], piece[1], self.kappa) + \
+                self.profile.joint_cost(self.piece[parent], piece, self.kappa)
+            parent = self._add(q[n], g, parent, piece, float(h[n]), bool(tight[n]), 1 if piece[0] > 0 else -1,
+                               force=True)
+            if n >= first_last:
+                out.append(parent)
+        return out
+
     # ------------------------------------------------------------------ paths
     def path_pieces(self, i: int) -> list[Piece]:
         """Driving-order pieces between the root and node ``i``.
