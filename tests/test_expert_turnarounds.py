@@ -87,8 +87,11 @@ def test_lead_chain_drives_the_turn_from_the_start():
 
 
 def test_search_turns_round_then_parks():
+    from multipark.expert.hybrid_astar import SearchConfig
+
     scene = away_scene()
-    search = HybridAStar(scene, _checker(scene))
+    # turn_after 0: straight to the K-turns (by default the plain search has a short go first)
+    search = HybridAStar(scene, _checker(scene), dataclasses.replace(SearchConfig(), turn_after=0.0))
     res = search.search(scene.start, scene.target.pose, BALANCED, time.perf_counter() + 5.0)
     assert res.ok and res.from_turn
     assert np.allclose(end_pose(scene.start, res.pieces)[:2], scene.target.pose[:2], atol=1e-6)
@@ -109,5 +112,5 @@ def test_expert_plans_a_start_facing_away():
     scene = away_scene()
     plan = ExpertPlanner(time_limit=5.0).plan(scene)
     assert plan.ok, plan.error
-    assert plan.extra["expert"]["log"][0]["from_turn"]
     assert not path_problems(plan.path, scene)
+    assert not ExactCollisionChecker(scene).path_collides(plan.path, 0.1).any()

@@ -27,10 +27,10 @@ connect, the start tree grows at once and the search is greedier (``exit_heurist
 
 A start that faces away from the parked heading (a parallel slot is parked along the aisle,
 and the car drives the other way) must turn round in the aisle first, and neither the grid nor
-the Reeds–Shepp heuristic sees that the aisle is too narrow to turn in. There the search first
-plans, briefly, from the ends of the start's greedy K-turns
-(:mod:`~multipark.expert.turnarounds`), and the search proper, where none of those plans
-succeeds, has the K-turns in its start tree.
+the Reeds–Shepp heuristic sees that the aisle is too narrow to turn in. Where a short plain
+search does not find a path, the search plans, briefly, from the ends of the start's greedy
+K-turns (:mod:`~multipark.expert.turnarounds`), and the search proper, where none of those
+plans succeeds, has the K-turns in its start tree.
 
 Costs come from a :class:`~multipark.expert.costs.CostProfile`; the heuristic is
 :class:`~multipark.expert.heuristic.Heuristic` (Reeds–Shepp cost, grid distance, and the
@@ -102,7 +102,8 @@ class SearchConfig:
     turns: TurnConfig | None = TurnConfig()  # K-turns seeding the start tree where the start faces away (None: off)
     turn_node_spacing: float = 0.5  # nodes along a K-turn's last move [m]
     turn_shots: int = 24  # shots from K-turn nodes to the goal tree's nodes out of the slot, cheapest first
-    turn_tries: int = 6  # K-turns whose ends are planned from before the search proper ...
+    turn_after: float = 0.3  # where there are K-turns, the plain search runs this long first [s] ...
+    turn_tries: int = 6  # ... then the K-turns' ends are planned from, before the search proper ...
     turn_time: float = 0.3  # ... each for at most this long [s] (from a good end the search is quick)
 
 
@@ -261,7 +262,8 @@ class HybridAStar:
         """Find a path from ``start`` to ``goal``.
 
         Where the start faces away from the goal heading and K-turns exist (:meth:`turns`),
-        the search first plans from the end of each K-turn in turn (cheapest first, counting the
+        and the search proper does not find a path within ``turn_after`` (a roomy aisle, where a
+        car turns round by itself), the search plans from the end of each K-turn in turn (cheapest first, counting the
         Reeds–Shepp length on to the goal), each try for at most ``turn_time``: the car turns
         round, then parks as from an ordinary start. When none of them finds a path, the search
         proper runs from the start for the rest of the time, its start tree seeded with the
@@ -286,6 +288,11 @@ class HybridAStar:
         turns.sort(key=lambda t: profile.pieces_cost(t[0].pieces, self.kappa) +
                    float(rs_length(t[1], np.asarray(goal, dtype=float), self.radius)))
         expansions = 0
+        if turns:  # where the aisle is roomy the plain search turns round by itself, and quickly
+            res = self._search(start, goal, profile, min(deadline, t0 + cfg.turn_after), first_gear)
+            if res.ok:
+                return res
+            expansions = res.expansions
         for m, end in turns[: cfg.turn_tries]:
             now = time.perf_counter()
             if now >= deadline:
