@@ -165,6 +165,31 @@ class SearchTree:
             self._add(child[c], float(cost[c]), i, (float(gc * length[c]), float(curvs[c])), float(h[n]),
                       bool(child_tight[c]), gc)
 
+    def _chain(self, pose: np.ndarray, pieces: list[Piece], dense_from: int,
+               spacing: float) -> tuple[list[Piece], np.ndarray, np.ndarray, np.ndarray]:
+        """The steps of a node chain driven from ``pose``: one ending each piece, and from piece
+        ``dense_from`` on one every ``spacing`` too.
+
+        Returns:
+            ``(steps, (N, 3) poses, (N,) tight flags, (N,) heuristic)``; empty arrays when none.
+        """
+        steps: list[Piece] = []
+        poses = []
+        for k, (length, kappa) in enumerate(pieces):
+            total = abs(length)
+            ends = [total] if k < dense_from else list(np.arange(spacing, total - 1e-6, spacing)) + [total]
+            done = 0.0
+            for e in ends:
+                steps.append((float(np.sign(length) * (e - done)), float(kappa)))
+                pose = exact_arc(pose, steps[-1][0], kappa)
+                poses.append(pose)
+                done = e
+        if not steps:
+            return steps, np.zeros((0, 3)), np.zeros(0, dtype=bool), np.zeros(0)
+        q = np.stack(poses)
+        q[:, 2] = wrap_angle(q[:, 2])
+        return steps, q, self.checker.clearance(q) < self.tight_clearance, self.heuristic(q)
+
     def add_exit(self, pieces: list[Piece], tail: list[Piece], spacing: float) -> list[int]:
         """Add a manoeuvre driven out of the root (a goal tree's slot exit) as a chain of nodes.
 
@@ -180,24 +205,10 @@ class SearchTree:
         """
         if self.direction > 0:
             raise ValueError("exit manoeuvres belong to a tree grown from the goal")
-        pose = self.poses[1]  # the root's tight twin: the exit starts boxed in
-        steps: list[Piece] = []  # exit driving order, one per node
-        poses = []
-        for k, (length, kappa) in enumerate(list(pieces) + list(tail)):
-            total = abs(length)
-            ends = [total] if k < len(pieces) else list(np.arange(spacing, total - 1e-6, spacing)) + [total]
-            done = 0.0
-            for e in ends:
-                steps.append((float(np.sign(length) * (e - done)), float(kappa)))
-                pose = exact_arc(pose, steps[-1][0], kappa)
-                poses.append(pose)
-                done = e
+        # from the root's tight twin (the exit starts boxed in), in exit driving order
+        steps, q, tight, h = self._chain(self.poses[1], list(pieces) + list(tail), len(pieces), spacing)
         if not steps:
             return []
-        q = np.stack(poses)
-        q[:, 2] = wrap_angle(q[:, 2])
-        tight = self.checker.clearance(q) < self.tight_clearance
-        h = self.heuristic(q)
         first_out = len(pieces) - 1  # nodes from here on are out of the slot
         parent, out = 1, []
         for n, (length, kappa) in enumerate(steps):
@@ -224,22 +235,7 @@ class SearchTree:
             raise ValueError("a lead manoeuvre belongs to a tree grown from the start")
         if not pieces:
             return []
-        steps: list[Piece] = []
-        poses = []
-        pose = self.poses[0]
-        for k, (length, kappa) in enumerate(pieces):
-            total = abs(length)
-            ends = [total] if k < len(pieces) - 1 else list(np.arange(spacing, total - 1e-6, spacing)) + [total]
-            done = 0.0
-            for e in ends:
-                steps.append((float(np.sign(length) * (e - done)), float(kappa)))
-                pose = exact_arc(pose, steps[-1][0], kappa)
-                poses.append(pose)
-                done = e
-        q = np.stack(poses)
-        q[:, 2] = wrap_angle(q[:, 2])
-        tight = self.checker.clearance(q) < self.tight_clearance
-        h = self.heuristic(q)
+        steps, q, tight, h = self._chain(self.poses[0], list(pieces), len(pieces) - 1, spacing)
         first_last = len(steps) - (len(np.arange(spacing, abs(pieces[-1][0]) - 1e-6, spacing)) + 1)
         parent, out = 0, []
         for n, piece in enumerate(steps):
