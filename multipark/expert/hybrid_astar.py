@@ -203,6 +203,10 @@ class HybridAStar:
             self._turns[key] = [] if cfg is None else turnarounds(self.checker, self.scene.vehicle, start, goal, cfg)
         return self._turns[key]
 
+    def _turns_leaving(self, start, goal, first_gear: int | None) -> list[TurnManoeuvre]:
+        """:meth:`turns` that leave the start in ``first_gear`` (all of them without one)."""
+        return [m for m in self.turns(start, goal) if first_gear is None or (m.pieces[0][0] > 0) == (first_gear > 0)]
+
     def _seed_turns(self, fwd: SearchTree, back: SearchTree, start: np.ndarray, goal: np.ndarray,
                     exit_nodes: list[int], profile: CostProfile,
                     first_gear: int | None) -> tuple[list[Piece], float] | None:
@@ -212,8 +216,7 @@ class HybridAStar:
         of the slot (its root where it has no exits), the cheapest ``turn_shots`` pairs by
         ``g + RS length + g``; the first free one is the result, else ``None``.
         """
-        turns = [m for m in self.turns(start, goal)
-                 if first_gear is None or (m.pieces[0][0] > 0) == (first_gear > 0)]
+        turns = self._turns_leaving(start, goal, first_gear)
         if not turns:
             return None
         ends = [i for m in turns for i in fwd.add_lead(m.pieces, self.config.turn_node_spacing)]
@@ -263,9 +266,9 @@ class HybridAStar:
 
         Where the start faces away from the goal heading and K-turns exist (:meth:`turns`),
         and the search proper does not find a path within ``turn_after`` (a roomy aisle, where a
-        car turns round by itself), the search plans from the end of each K-turn in turn (cheapest first, counting the
-        Reeds–Shepp length on to the goal), each try for at most ``turn_time``: the car turns
-        round, then parks as from an ordinary start. When none of them finds a path, the search
+        car turns round by itself), the search plans from the end of each K-turn in turn
+        (cheapest first, counting the Reeds–Shepp length on to the goal), each try for at most
+        ``turn_time``: the car turns round, then parks as from an ordinary start. When none of them finds a path, the search
         proper runs from the start for the rest of the time, its start tree seeded with the
         K-turns.
 
@@ -282,8 +285,7 @@ class HybridAStar:
         t0 = time.perf_counter()
         cfg = self.config
         start = np.asarray(start, dtype=float)
-        turns = [(m, end_pose(start, m.pieces)) for m in self.turns(start, goal)
-                 if first_gear is None or (m.pieces[0][0] > 0) == (first_gear > 0)]
+        turns = [(m, end_pose(start, m.pieces)) for m in self._turns_leaving(start, goal, first_gear)]
         # the K-turns by their cost plus the Reeds-Shepp length on to the goal, cheapest first
         turns.sort(key=lambda t: profile.pieces_cost(t[0].pieces, self.kappa) +
                    float(rs_length(t[1], np.asarray(goal, dtype=float), self.radius)))
