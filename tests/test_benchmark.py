@@ -231,3 +231,24 @@ def test_a_run_folder_from_another_config_is_refused(root, capsys):
     line = assert_one_line_error(code, err)
     assert str(folder) in line and "another effective config" in line
     assert not (root / "out" / "plans").exists()
+
+
+def test_a_recorded_config_matches_up_to_new_fields_left_at_their_default():
+    from multipark.benchmark.runs import same_config
+    from multipark.cli.train_cmd import resolve_config
+    from multipark.training.config import load_config
+
+    cfg = load_config(resolve_config("goalstatus_cpu"))
+    old = cfg.to_dict()
+    del old["noise"]["psd_drop_prob"]  # a record written before the field existed
+    old["num_threads"] = 7  # speed only
+    assert same_config(old, cfg)
+    cfg.noise.psd_drop_prob = 0.3  # the new field switched on: not what the record trained
+    assert not same_config(old, cfg)
+    cfg.noise.psd_drop_prob = 0.0
+    cfg.loss.w_collision += 1.0
+    assert not same_config(old, cfg)
+    cfg.loss.w_collision -= 1.0
+    old["noise"]["gone_field"] = 1  # a field the current code no longer has
+    assert not same_config(old, cfg)
+    assert not same_config(None, cfg)

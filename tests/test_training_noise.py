@@ -64,6 +64,26 @@ def test_shift_and_slot_jitter_translate_whole_channels():
         assert abs(pi - 8) <= 1 and abs(pj - 8) <= 1
 
 
+def test_unmarked_lot_erases_all_slot_markings_but_the_targets():
+    b = _blob_batch()
+    b["bev"][:, 1] = 0.0
+    b["bev"][:, 1, 9, 11] = 1.0  # the target slot's outline, 2 pixels from the filled target
+    b["bev"][:, 1, 3, 17] = 1.0  # another slot's marking, far from the target
+    quiet = dict(drop_prob=0.0, shift_prob=0.0, slot_jitter_prob=0.0)
+    out = PerceptionNoise(NoiseConfig(psd_drop_prob=1.0, **quiet))(b, torch.Generator().manual_seed(0))
+    psd = out["bev"][:, 1]
+    assert torch.all(psd[:, 9, 11] == 1.0) and psd.sum() == 2  # each sample keeps only the target's outline ...
+    assert torch.equal(out["bev"][:, 0], b["bev"][:, 0]) and torch.equal(out["bev"][:, 2], b["bev"][:, 2])
+    assert torch.equal(out["psd_gt"], b["psd_gt"])  # ... and the supervision keeps every marking
+    seen = set()
+    for seed in range(20):
+        out = PerceptionNoise(NoiseConfig(psd_drop_prob=0.5, **quiet))(b, torch.Generator().manual_seed(seed))
+        seen |= {float(out["bev"][k, 1].sum()) for k in range(2)}
+    assert seen == {1.0, 2.0}  # per sample, sometimes erased and sometimes kept
+    with pytest.raises(ValueError, match="psd_drop_prob"):
+        NoiseConfig(psd_drop_prob=1.5)
+
+
 def test_shift_zero_fills():
     x = torch.ones(1, 1, 4, 4)
     y = shift(x, torch.tensor([1]), torch.tensor([-2]))

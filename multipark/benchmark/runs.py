@@ -135,8 +135,47 @@ def run_folder_record(run: Run) -> dict:
             "config": run.config.to_dict()}
 
 
+def _flat(d: dict, prefix: str = "") -> dict[str, object]:
+    """Nested config mapping -> ``{"a.b.c": value}``; free-form sections stay whole."""
+    out: dict[str, object] = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict) and k not in FREE_FORM:
+            out.update(_flat(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def same_config(recorded: object, config: TrainConfig) -> bool:
+    """Whether a run folder's recorded effective config (a mapping) trains as ``config`` does.
+
+    Equal up to :data:`NOT_FINGERPRINTED` fields, and up to fields that the recording predates:
+    a field missing from the record matches when ``config`` leaves it at its default, which is
+    what code of the record's time did (new options are off by default). A field the record
+    has and ``config`` lacks never matches.
+    """
+    if not isinstance(recorded, dict):
+        return False
+    old, new = _flat(recorded), _flat(config.to_dict())
+    default = _flat(TrainConfig().to_dict())
+    for key in set(old) | set(new):
+        if key.split(".")[0] in NOT_FINGERPRINTED:
+            continue
+        if key not in new:
+            return False
+        if key not in old:
+            if key not in default or new[key] != default[key]:
+                return False
+        elif json.dumps(old[key], sort_keys=True) != json.dumps(new[key], sort_keys=True):
+            return False
+    return True
+
+
 def check_run_folder(run: Run, folder: Path) -> None:
     """Refuse a run folder trained from another effective config (the spec changed since).
+
+    The recorded fingerprint must match, or the recorded config must be :func:`same_config`.
 
     Raises:
         InputError: naming the folder.
@@ -147,6 +186,7 @@ def check_run_folder(run: Run, folder: Path) -> None:
     if not record.exists():
         return
     old = read_json(record)
-    if not isinstance(old, dict) or old.get("fingerprint") != run.fingerprint:
+    if not isinstance(old, dict) or not (old.get("fingerprint") == run.fingerprint
+                                         or same_config(old.get("config"), run.config)):
         raise InputError(f"run {run.name!r} there was trained from another effective config (the spec's budget, "
                          f"seed or overrides changed); move the folder away or use another --out", file=str(folder))

@@ -14,7 +14,9 @@ budget:
   stage2_methods: [multipark, goalstatus, onlyreg, parkingmlp]
   equal_steps: true
 seed: 0                    # training seed of every run (the suites use seed 1001, validation 1000)
-common: {}                 # dotted overrides applied to every run before its own, e.g. {num_threads: 2}
+# dotted overrides applied to every run before its own: the tables' methods are trained without the
+# unmarked-lot noise that multipark_cpu (the shipped checkpoint) adds, so all share one noise setting
+common: {noise.psd_drop_prob: 0.0}
 suites:
   dir: runs/suites         # written by `multipark suites` semantics when missing
   count: 200               # scenes per difficulty written when missing

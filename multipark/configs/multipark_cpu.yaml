@@ -1,8 +1,8 @@
 # MultiPark, default CPU configuration: the one the shipped checkpoint is trained with.
 #   multipark train --config multipark_cpu --out runs/multipark --export multipark/assets/multipark_default.pt
 # builds the default dataset (multipark/configs/dataset_default.yaml) and the validation set when
-# missing, then trains on 2 CPU threads: 6000 steps of teacher forcing at batch 16,
-# then 300 steps of argmax finetuning (stage 2, outcome losses normalised as in multipark/model/outcome.py).
+# missing, then trains on 2 CPU threads: 7000 steps of teacher forcing at batch 16,
+# then 400 steps of argmax finetuning (stage 2, outcome losses normalised as in multipark/model/outcome.py).
 # Every field is documented in multipark/training/config.py, multipark/training/data_spec.py,
 # multipark/model/config.py, multipark/model/loss_config.py and multipark/training/perception_noise.py.
 data:
@@ -72,14 +72,15 @@ noise:
   shift_max_px: 2
   slot_jitter_prob: 0.3
   slot_jitter_max_px: 1
+  psd_drop_prob: 0.3       # erase the slot markings of 30 % of the samples: unmarked lots, as in DLP
 vehicle: {}                # the default vehicle (DESIGN.md §5)
 seed: 0
 device: cpu
 num_threads: 2
 batch_size: 16
 num_workers: 0
-stage1_steps: 6000
-stage2_steps: 300          # 0 = ablation "w/o argmax finetuning"
+stage1_steps: 7000
+stage2_steps: 400          # 0 = ablation "w/o argmax finetuning"
 lr: 0.0005
 stage2_lr: 0.0001
 min_lr_ratio: 0.05

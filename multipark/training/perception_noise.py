@@ -10,7 +10,12 @@ plan through perception errors without learning them:
 - **shifted obstacles**: with probability ``shift_prob`` the OCC channel of a sample moves by a
   random whole-pixel offset of at most ``shift_max_px`` per axis (zero fill);
 - **slot jitter**: with probability ``slot_jitter_prob`` the PSD and target channels move
-  together by at most ``slot_jitter_max_px``.
+  together by at most ``slot_jitter_max_px``;
+- **unmarked lot**: with probability ``psd_drop_prob`` a sample's slot markings are erased from
+  its PSD channel, all but the target slot's own outline (within 2 pixels of the target
+  channel, which stays): rows of parked cars without painted slots, as in many real lots (the
+  Dragon Lake Parking scenes mark only the target slot). Off by default; no random draw
+  is made while it is off, so older configs draw exactly the noise they did.
 
 Randomness comes from torch's global generator (or the one passed), whose state the
 training checkpoints save, so resumed runs draw the same noise.
@@ -40,9 +45,10 @@ class NoiseConfig:
     shift_max_px: int = 2  # largest OCC translation per axis [pixels]
     slot_jitter_prob: float = 0.3  # probability that a sample's PSD + target channels are translated
     slot_jitter_max_px: int = 1  # largest slot translation per axis [pixels]
+    psd_drop_prob: float = 0.0  # probability that a sample's non-target slot markings are erased
 
     def __post_init__(self) -> None:
-        for name in ("drop_prob", "drop_blob_prob", "shift_prob", "slot_jitter_prob"):
+        for name in ("drop_prob", "drop_blob_prob", "shift_prob", "slot_jitter_prob", "psd_drop_prob"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"noise.{name} must be within [0, 1], got {getattr(self, name)}")
         for name in ("shift_max_px", "slot_jitter_max_px"):
@@ -130,6 +136,11 @@ class PerceptionNoise:
         if cfg.slot_jitter_prob > 0.0 and cfg.slot_jitter_max_px > 0:
             d = offsets(cfg.slot_jitter_prob, cfg.slot_jitter_max_px)
             bev[:, PSD:TARGET + 1] = shift(bev[:, PSD:TARGET + 1], d[0], d[1])
+        if cfg.psd_drop_prob > 0.0:
+            # the target slot's own outline stays: it lies within 2 pixels of the filled target
+            near_target = F.max_pool2d(bev[:, TARGET:TARGET + 1], 5, stride=1, padding=2)[:, 0] > 0.5
+            erase = (rand(b) < cfg.psd_drop_prob).view(b, 1, 1) & ~near_target
+            bev[:, PSD] = bev[:, PSD].masked_fill(erase, 0.0)
         out = dict(batch)
         out["bev"] = bev
         return out
