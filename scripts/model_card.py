@@ -3,8 +3,9 @@
     python scripts/model_card.py --run runs/multipark --weights multipark/assets/multipark_default.pt \
         --suites runs/suites --dlp ../shared/data/dlp_dev.json --out multipark/assets/MODEL_CARD.md
 
-Scores the shipped weights (with and without the planner's candidate selection) and a comparison
-checkpoint (e.g. the run's ``stage1.pt``, teacher forcing only) with
+Scores the shipped weights (beam decoding as ``multipark plan`` runs it; the paper's rollout with and
+without the candidate selection) and a comparison checkpoint (e.g. the run's ``stage1.pt``, teacher
+forcing only; beam and rollout) with
 ``multipark plan`` + ``multipark evaluate`` semantics, times inference (batch 1, one thread: the
 whole ``plan`` per scene, and the network alone), and writes the card with the training command,
 data size, training time and the metrics. Metrics JSONs go to ``RUN/eval/``.
@@ -79,26 +80,31 @@ def main() -> None:
     sets = {d: read_scenes(Path(args.suites) / f"test-{d}.json") for d in ("normal", "complex", "extreme")}
     if args.dlp and Path(args.dlp).exists():
         sets["dlp"] = read_scenes(args.dlp)
-    # (label, checkpoint, selection): the shipped planner as `multipark plan` runs it, the same
-    # weights with the network's own choice (no safety selection), and the comparison checkpoint
-    models = [("shipped", Path(args.weights), "safety"), ("shipped, best score", Path(args.weights), "score")]
+    # (label, file tag, checkpoint, decoding, selection): the shipped planner as `multipark plan` runs
+    # it (beam decoding), the same weights with the paper's rollout (with and without the safety
+    # selection: the latter is the network's own choice), and the comparison checkpoint both ways
+    w = Path(args.weights)
+    models = [("shipped", "shipped", w, "beam", "safety"),
+              ("shipped, rollout", "shipped-rollout", w, "rollout", "safety"),
+              ("shipped, rollout, best score", "shipped-score", w, "rollout", "score")]
     if args.compare:
-        models.append((args.compare_label, Path(args.compare), "safety"))
+        models += [(args.compare_label, "compare", Path(args.compare), "beam", "safety"),
+                   (f"{args.compare_label}, rollout", "compare-rollout", Path(args.compare), "rollout", "safety")]
     table = {}
     timing = {}
-    for label, ckpt, selection in models:
-        planner = LearnedPlanner(ckpt, top_k=args.top_k, selection=selection)
-        tag = {"shipped": "shipped", "shipped, best score": "shipped-score"}.get(label, "compare")
+    for label, tag, ckpt, decoding, selection in models:
+        planner = LearnedPlanner(ckpt, top_k=args.top_k, selection=selection, decoding=decoding)
         for name, scenes in sets.items():
             table[(label, name)] = score(planner, scenes, f"{tag}-{name}", run / "eval")
-        if tag == "shipped":
+        if tag in ("shipped", "shipped-rollout"):
             plan_ms = []
             for s in sets["normal"][:100]:
                 t0 = time.perf_counter()
                 planner.plan(s)
                 plan_ms.append((time.perf_counter() - t0) * 1000)
-            net_ms = time_network(planner, sets["normal"][:100])
-            timing = {"plan": plan_ms, "network": net_ms}
+            timing[tag] = plan_ms
+            if tag == "shipped-rollout":
+                timing["network"] = time_network(planner, sets["normal"][:100])
 
     # training time and data size
     rows = list(csv.DictReader(open(run / "train.csv")))
@@ -128,20 +134,27 @@ def main() -> None:
              "Fixed test suites (`multipark suites`, 200 scenes per difficulty, seed 1001, mixed slot types, never "
              "trained on) and the 125 real Dragon Lake Parking scenes (`dlp`), scored by `multipark evaluate` "
              "(DESIGN.md §3). Rates are fractions of all scenes. `shipped` is the planner as `multipark plan` "
-             "runs it: the candidates ranked by safety and quality on the OCC raster the network saw "
-             "(multipark/planner/selection.py); `shipped, best score` takes the network's highest-scoring chain "
-             "instead (`--selection score`).", "",
+             "runs it: safety-guided beam decoding (multipark/planner/beam.py: several queries tried at every "
+             "segment, chains that stay clear of the OCC raster the network saw kept first), the candidates "
+             "then ranked by safety and quality (multipark/planner/selection.py). `rollout` rows decode with the "
+             "paper's argmax rollout instead (`--decoding rollout`) and rank its candidates the same way; "
+             "`rollout, best score` takes the network's highest-scoring chain (`--decoding rollout --selection "
+             "score`): the network alone, nothing checked.", "",
              "| model | set | " + " | ".join(c[1] for c in COLS) + " |",
              "|---|---|" + "---:|" * len(COLS)]
     for (label, name), m in table.items():
         lines.append(f"| {label} | {name} | " + " | ".join(fmt(m.get(k), f) for k, _, f in COLS) + " |")
     if timing:
-        p, n = np.array(timing["plan"]), np.array(timing["network"])
+        b, r, n = (np.array(timing[k]) for k in ("shipped", "shipped-rollout", "network"))
+
+        def ms(x):
+            return f"median {np.median(x):.1f} ms, p95 {np.percentile(x, 95):.1f} ms"
+
         lines += ["", "## Inference", "",
-                  f"Batch 1, one thread, {len(p)} normal test scenes, {2 * args.top_k} candidates per scene: whole "
-                  f"`plan` (rasterise, network, path conversion, candidate selection) median {np.median(p):.1f} ms, p95 "
-                  f"{np.percentile(p, 95):.1f} ms; network alone median {np.median(n):.1f} ms, p95 "
-                  f"{np.percentile(n, 95):.1f} ms. Machine: {platform.platform()}, {platform.processor() or ''}."]
+                  f"Batch 1, one thread, {len(b)} normal test scenes, {args.top_k} first-segment branches per gear. "
+                  f"Whole `plan` (rasterise, network, path conversion, candidate selection) with beam decoding "
+                  f"{ms(b)}; with the rollout ({2 * args.top_k} candidates) {ms(r)}; the network's rollout alone "
+                  f"{ms(n)}. Machine: {platform.platform()}, {platform.processor() or ''}."]
     write_bytes_atomic(args.out, ("\n".join(lines) + "\n").encode())
     print("\n".join(lines))
 

@@ -41,7 +41,16 @@ def test_train_then_plan_then_evaluate(tmp_path, capsys):
                 p["scene_id"])]["start"]
             assert p["path"]["segments"][0]["poses"][0] == start  # world frame, from the start
     assert main(["evaluate", str(scenes), str(plans), "--no-progress"]) == 0
+    assert pf["decoding"] == "beam"  # the default for a MultiPark checkpoint
+    rolled = tmp_path / "rolled.json"
+    assert main(["plan", str(scenes), "--checkpoint", str(weights), "--out", str(rolled), "--no-progress",
+                 "--decoding", "rollout", "--top-k", "1"]) == 0
+    pr = json.loads(rolled.read_text())
+    assert pr["decoding"] == "rollout" and all(len(p["candidates"]) <= 1 for p in pr["plans"] if p["ok"])
     capsys.readouterr()
+    code = main(["plan", str(scenes), "--checkpoint", str(weights), "--out", str(rolled), "--beam-branch", "99"])
+    err = capsys.readouterr().err
+    assert code == 2 and "--decoding" in err and len(err.strip().splitlines()) == 1
 
 
 def test_plan_refuses_missing_checkpoint(tmp_path, capsys):

@@ -170,7 +170,9 @@ def render(*, command: str, spec: BenchmarkSpec, runs: list[Run], layout: Layout
               f"fixed test suites seed {TEST_SEED} (never trained on)",
               "", "## Budget", ""] + _budget_lines(spec, runs, layout)
     p = spec.planner
-    lines += ["", f"Planning: the learned planners with top_k {p.top_k} ({2 * p.top_k} candidates per scene), "
+    decoding = (f"the paper's rollout, top_k {p.top_k} ({2 * p.top_k} candidates per scene)" if p.decoding == "rollout"
+                else f"{p.decoding} decoding, top_k {p.top_k} ({2 * p.top_k} first-segment branches per scene)")
+    lines += ["", f"Planning: the learned planners with {decoding}, "
                   f"candidate selection {p.selection or 'as the planner defaults'}; the expert with "
                   f"{spec.expert.time_limit:g} s per scene."]
     lines += ["", "## Tables", ""]

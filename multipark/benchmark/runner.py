@@ -28,7 +28,10 @@ def plan_settings(spec: BenchmarkSpec, run: str) -> dict:
     """The planner settings a plan file of ``run`` must have been made with (kept in the file)."""
     if run == EXPERT:
         return {"time_limit": spec.expert.time_limit}
-    return {"top_k": spec.planner.top_k, "selection": spec.planner.selection}
+    settings = {"top_k": spec.planner.top_k, "selection": spec.planner.selection}
+    if spec.planner.decoding != "rollout":  # plan files of the rollout predate this setting
+        settings["decoding"] = spec.planner.decoding
+    return settings
 
 
 def _read(path: Path) -> dict | None:
@@ -72,7 +75,8 @@ def make_planner(spec: BenchmarkSpec, checkpoint: Path):
     from multipark.planner.learned import LearnedPlanner
 
     p = spec.planner
-    return LearnedPlanner(checkpoint, top_k=p.top_k, **({} if p.selection is None else {"selection": p.selection}))
+    return LearnedPlanner(checkpoint, top_k=p.top_k, decoding=p.decoding,
+                          **({} if p.selection is None else {"selection": p.selection}))
 
 
 class Runner:

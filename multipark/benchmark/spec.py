@@ -69,10 +69,16 @@ class PlannerSpec:
 
     top_k: int = 4  # first-segment branches per gear (2·top_k candidates per scene)
     selection: str | None = None  # LearnedPlanner's candidate selection (null: the planner's default)
+    # the candidates: "rollout" (the paper's; every method has it) or "beam" / "auto" (multipark.planner.beam)
+    decoding: str = "rollout"
 
     def __post_init__(self) -> None:
+        from multipark.planner.learned import DECODINGS
+
         if self.top_k < 1:
             raise ValueError("top_k must be >= 1")
+        if self.decoding not in DECODINGS:
+            raise ValueError(f"decoding must be one of {DECODINGS}")
 
 
 @dataclass

@@ -9,6 +9,7 @@ from tqdm import tqdm
 from multipark.cli.args import positive_int
 from multipark.io.atomic import check_writable
 from multipark.io.errors import InputError
+from multipark.planner.beam import BeamConfig
 from multipark.planner.selection import SELECTIONS
 
 METHODS = ("multipark", "goalstatus", "onlyreg", "parkinge2e", "parkingmlp", "transfuser",
@@ -32,6 +33,14 @@ def add_parser(sub) -> None:
                    help="how the path is chosen among the candidates: 'safety' ranks them on the OCC raster "
                         "the network saw (collision-free, then ending at the target, then score); 'score' "
                         "takes the network's best-scoring chain (default: safety)")
+    p.add_argument("--decoding", choices=("auto", "beam", "rollout"), default="auto",
+                   help="how candidates are decoded: 'beam' tries several queries at every segment and keeps "
+                        "the chains that stay clear of the OCC raster (MultiPark-type models only); 'rollout' is "
+                        "the paper's argmax rollout; 'auto' is beam where the model supports it (default: auto)")
+    p.add_argument("--beam-width", type=positive_int, default=BeamConfig.width,
+                   help=f"beam decoding: chains kept per scene after each segment (default: {BeamConfig.width})")
+    p.add_argument("--beam-branch", type=positive_int, default=BeamConfig.branch,
+                   help=f"beam decoding: queries a chain may continue with (default: {BeamConfig.branch})")
     p.add_argument("--threads", type=positive_int, default=1, help="torch threads (default: 1)")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(run=run)
@@ -49,15 +58,24 @@ def run(args) -> int:
     scenes = read_scenes(args.scenes, require_scenes=True)
     torch.set_num_threads(args.threads)
     ckpt = args.checkpoint or DEFAULT_CHECKPOINT
-    try:
-        planner = LearnedPlanner(ckpt, top_k=args.top_k, selection=args.selection)  # InputError: not a usable checkpoint
+    beam = BeamConfig(width=args.beam_width, branch=args.beam_branch)
+    try:  # InputError: not a usable checkpoint
+        planner = LearnedPlanner(ckpt, top_k=args.top_k, selection=args.selection, decoding=args.decoding,
+                                 beam_config=beam)
     except FileNotFoundError:
         raise InputError("no such checkpoint", file=str(ckpt)) from None
+    except ValueError as e:
+        if not str(e).startswith("beam"):
+            raise
+        # beam decoding of a model without segment queries, or beam sizes out of range
+        raise InputError(f"{e}; use --decoding rollout", file=str(ckpt), field="--decoding") from None
     if args.method is not None and args.method != planner.name:
         raise InputError(f"the checkpoint holds a {planner.name} model, not {args.method}", file=str(ckpt))
     plans = [planner.plan(s) for s in tqdm(scenes, desc="plan", unit="scene", disable=args.no_progress)]
     write_plans(args.out, PlanFile(planner=planner.name, plans=plans,
                                    extra={"checkpoint": str(ckpt), "top_k": args.top_k,
-                                                          "selection": args.selection}))
+                                          "selection": args.selection, "decoding": planner.decoding,
+                                          **({"beam": {"width": beam.width, "branch": beam.branch}}
+                                             if planner.decoding == "beam" else {})}))
     sys.stdout.write(f"planned {sum(p.ok for p in plans)}/{len(plans)} scenes; wrote {args.out}\n")
     return 0

@@ -27,6 +27,7 @@ dlp:
 planner:
   top_k: 4                 # as `multipark plan`'s default: 8 candidates per scene
   selection: null          # LearnedPlanner's candidate selection; null: its default
+  decoding: rollout        # the paper's rollout, which every method has (`multipark plan` defaults to beam decoding)
 expert:
   time_limit: 5.0          # as `multipark expert`'s default
   workers: 2

@@ -13,10 +13,12 @@ from multipark.bev.raster import BEVExtentWarning
 from multipark.data.features import bev_config_of, build_features
 from multipark.geometry.se2 import compose
 from multipark.plan import Candidate, Path as PlanPath, Plan, Segment
+from multipark.planner.beam import BeamConfig, BeamDecoder, supports_beam
 from multipark.planner.selection import SELECTIONS, CandidateSelector, SelectionConfig
 from multipark.scenes.model import Scene
 
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent.parent / "assets" / "multipark_default.pt"
+DECODINGS = ("auto", "beam", "rollout")
 
 
 def _to_world(start: np.ndarray, cand: Candidate) -> Candidate:
@@ -38,20 +40,38 @@ class LearnedPlanner:
 
     The other candidates follow in the same order.
 
+    The candidates come from ``decoding``:
+
+    - ``"rollout"``: the paper's next-segment rollout (:meth:`MultiPark.generate`): ``top_k``
+      first-segment branches per gear, argmax afterwards (``2·top_k`` candidates);
+    - ``"beam"``: safety-guided beam decoding (:mod:`multipark.planner.beam`), which tries several
+      queries at every segment and keeps the chains that stay clear of the OCC raster; only for
+      segment-query models (MultiPark, GoalStatus, the ablations). Its candidates are always
+      ranked by safety unless ``selection="score"``;
+    - ``"auto"`` (default): beam where the model supports it, else the rollout.
+
     Args:
         checkpoint: a training checkpoint or an exported weights file; ``None`` = the shipped default.
-        top_k: first-segment branches per gear (``2·top_k`` candidates per scene).
+        top_k: first-segment branches per gear (``2·top_k`` candidates per scene); with beam
+            decoding, the beam's ``first_branch``.
         device: torch device.
         selection: ``"safety"`` or ``"score"``.
         selection_config: thresholds of the safety ranking.
+        decoding: ``"auto"``, ``"beam"`` or ``"rollout"``.
+        beam_config: the beam's sizes (its ``first_branch`` is replaced by ``top_k``).
     """
 
     def __init__(self, checkpoint: str | Path | None = None, top_k: int = 4, device: str = "cpu",
-                 selection: str = "safety", selection_config: SelectionConfig = SelectionConfig()):
+                 selection: str = "safety", selection_config: SelectionConfig = SelectionConfig(),
+                 decoding: str = "auto", beam_config: BeamConfig = BeamConfig()):
+        from dataclasses import replace
+
         from multipark.training.checkpoint import load_model
 
         if selection not in SELECTIONS:
             raise ValueError(f"selection must be one of {SELECTIONS}, got {selection!r}")
+        if decoding not in DECODINGS:
+            raise ValueError(f"decoding must be one of {DECODINGS}, got {decoding!r}")
         path = Path(checkpoint) if checkpoint is not None else DEFAULT_CHECKPOINT
         self.model, self.config = load_model(path, device=device)
         self.name = self.config.model.method
@@ -61,6 +81,10 @@ class LearnedPlanner:
         self.bev = bev_config_of(self.config.model)
         self.selection = selection
         self.selection_config = selection_config
+        if decoding == "auto":
+            decoding = "beam" if supports_beam(self.model) else "rollout"
+        self.decoding = decoding  # as used: "beam" or "rollout"
+        self.beam = BeamDecoder(self.model, replace(beam_config, first_branch=top_k)) if decoding == "beam" else None
 
     def features(self, scene: Scene) -> dict[str, torch.Tensor]:
         """The network inputs of one scene from its start: ``bev`` ``(1, 3, H, W)``, ``target_pose`` ``(1, 3)``."""
@@ -77,25 +101,38 @@ class LearnedPlanner:
         target = torch.cat([f["target_pose"] for f in feats])
         return self.model.generate(bev, target, top_k=self.top_k)
 
+    def _selector(self, feats: dict[str, torch.Tensor]) -> CandidateSelector:
+        """The safety ranking on the OCC raster of one scene's input."""
+        occ = feats["bev"][0, 0].cpu().numpy()
+        return CandidateSelector(occ, self.bev, self.config.get_vehicle(), self.selection_config)
+
     def _order(self, cands: list[Candidate], feats: dict[str, torch.Tensor]) -> list[Candidate]:
         """``cands`` (ego frame) in the order of ``self.selection``."""
         if self.selection == "score" or len(cands) < 2:
             return cands
-        occ = feats["bev"][0, 0].cpu().numpy()
-        selector = CandidateSelector(occ, self.bev, self.config.get_vehicle(), self.selection_config)
-        order, _ = selector.rank(cands, feats["target_pose"][0].cpu().numpy())
+        order, _ = self._selector(feats).rank(cands, feats["target_pose"][0].cpu().numpy())
         return [cands[i] for i in order]
+
+    def candidates(self, feats: list[dict[str, torch.Tensor]]) -> list[list[Candidate]]:
+        """Per scene, its non-empty candidates in the ego frame of its start, best first."""
+        from multipark.model.paths import rollout_paths
+
+        bev = torch.cat([f["bev"] for f in feats])
+        target = torch.cat([f["target_pose"] for f in feats])
+        if self.beam is not None:
+            out = self.beam.decode(bev, target, [self._selector(f) for f in feats])
+            if self.selection == "score":
+                out = [sorted(c, key=lambda x: -x.score) for c in out]
+            return [[c for c in cands if c.path.segments] for cands in out]
+        out = self.model.generate(bev, target, top_k=self.top_k)
+        return [self._order([c for c in rollout_paths(out, b) if c.path.segments], f) for b, f in enumerate(feats)]
 
     def plan_batch(self, scenes: list[Scene]) -> list[Plan]:
         """Plans for ``scenes`` in one batched rollout; ``time_ms`` is the batch time per scene."""
-        from multipark.model.paths import rollout_paths
-
         t0 = time.perf_counter()
         feats = [self.features(s) for s in scenes]
-        out = self.network(scenes, feats)
         plans = []
-        for b, scene in enumerate(scenes):
-            cands = self._order([c for c in rollout_paths(out, b) if c.path.segments], feats[b])
+        for scene, cands in zip(scenes, self.candidates(feats)):
             cands = [_to_world(np.asarray(scene.start, dtype=float), c) for c in cands]
             if not cands:
                 plans.append(Plan(scene_id=scene.id, ok=False, error="the model predicted no segment"))

@@ -1,0 +1,193 @@
+"""Safety-guided beam decoding: the next-segment AR rollout with several queries tried per step.
+
+The paper's rollout (:meth:`multipark.model.multipark_model.MultiPark.rollout`) takes the argmax
+query at every segment after the first, and its onboard step then selects the best candidate by
+safety and quality (:mod:`multipark.planner.selection`). Beam decoding applies that selection
+segment by segment: a chain may continue with any of its gear's ``branch`` best queries, and
+after each segment only the ``width`` best chains of a scene are kept. "Best" is, larger first:
+
+    log-probability of the chain (paper Eq. 2, as the rollout scores it)
+    − ``unsafe_penalty`` if the chain's footprint comes closer than ``min_clearance`` to an
+      occupied OCC cell (the estimate of :class:`~multipark.planner.selection.CandidateSelector`
+      on the raster the network saw — no scene polygon is used)
+    − ``miss_penalty`` + the endpoint error, if the chain has stopped away from the target.
+
+So a collision-free chain beats any colliding one, and among safe chains the network's
+probabilities decide. Every chain the rollout can produce is in the search space: the stop
+option at each step is scored as the rollout scores it (the padding query's log-probability,
+or ``log(1 − validity)`` when the best query is invalid), and a chain continues only with
+valid queries. The first segment branches into the ``first_branch`` best queries of each gear,
+as the rollout's ``top_k`` does. Each next segment is decoded from the chain's end as the
+rollout integrates it (one RK2 step per piece); the paths themselves are integrated densely
+(at most 0.25 m steps, joints exact), as :func:`multipark.model.paths.rollout_paths` does.
+
+All scenes of a batch are decoded together: each step runs the decoder once on the ``(B, W)``
+chain ends.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from multipark.data.chunks import chunk_to_poses
+from multipark.geometry.integrate import integrate_chunk
+from multipark.plan import Candidate, Path, Segment
+from multipark.planner.selection import CandidateSelector
+
+
+@dataclass(frozen=True)
+class BeamConfig:
+    """Sizes and penalties of the beam (module docstring)."""
+
+    width: int = 8  # chains kept per scene after each segment
+    branch: int = 3  # best valid queries of its gear a chain may continue with
+    first_branch: int = 4  # first-segment queries per gear
+    unsafe_penalty: float = 1000.0  # [log-prob] for a chain closer than min_clearance to an obstacle
+    miss_penalty: float = 100.0  # [log-prob] for a stopped chain away from the target (+ its error in m)
+    max_step: float = 0.25  # [m] dense integration step of the segments
+
+    def __post_init__(self) -> None:
+        for name in ("width", "branch", "first_branch"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"beam.{name} must be at least 1, got {getattr(self, name)}")
+
+
+def supports_beam(model: torch.nn.Module) -> bool:
+    """Whether ``model`` decodes segment queries from given starts (MultiPark, GoalStatus, the ablations)."""
+    from multipark.model.multipark_model import MultiPark
+
+    return isinstance(model, MultiPark)
+
+
+@dataclass
+class _Chain:
+    segments: list[Segment] = field(default_factory=list)  # dense poses, joints exact
+    logp: float = 0.0
+    clearance: float = float("inf")
+    alive: bool = True
+    start: np.ndarray = field(default_factory=lambda: np.zeros(3))  # next segment's start, as the rollout integrates it
+
+    @property
+    def end(self) -> np.ndarray:
+        return self.segments[-1].poses[-1] if self.segments else np.zeros(3)
+
+    @property
+    def gear(self) -> int:
+        return self.segments[-1].gear
+
+
+class BeamDecoder:
+    """Beam decoding of a segment-query model (MultiPark and its variants) on a batch of scenes.
+
+    Args:
+        model: a :class:`~multipark.model.multipark_model.MultiPark`, whose ``decode(scene, starts)``
+            gives ``ds`` ``(B, S, 2, N_q)``, ``kappa`` ``(B, S, 2, N_q, N_p)``, ``score_logits`` and
+            ``valid_logits`` ``(B, S, 2, N_q)`` for every start.
+        config: beam sizes and penalties.
+    """
+
+    def __init__(self, model: torch.nn.Module, config: BeamConfig = BeamConfig()):
+        if not supports_beam(model):
+            raise ValueError(f"beam decoding needs a segment-query model (MultiPark), not {type(model).__name__}")
+        pad = model.config.pad_index
+        if config.first_branch > pad or config.branch > pad:
+            raise ValueError(f"beam branch and first_branch must be at most {pad} (the queries per gear)")
+        self.model = model
+        self.config = config
+
+    def _key(self, chain: _Chain, selector: CandidateSelector, target: np.ndarray) -> float:
+        k = chain.logp
+        if chain.clearance < selector.config.min_clearance:
+            k -= self.config.unsafe_penalty
+        if not chain.alive:
+            r = selector.report(Candidate(0.0, Path(chain.segments)), target)
+            if not r.reaches:
+                k -= self.config.miss_penalty + r.long_offset + r.lat_offset + selector.wheelbase * r.yaw_offset
+        return k
+
+    def _extend(self, chain: _Chain, gear: int, ds: float, kappa: np.ndarray, logp: float,
+                selector: CandidateSelector) -> _Chain:
+        poses = chunk_to_poses(chain.end, ds, kappa, gear, max_step=self.config.max_step)
+        clear = min(chain.clearance, selector.clearance(poses))
+        start = integrate_chunk(chain.start, ds, kappa, gear)[-1]
+        return _Chain(chain.segments + [Segment(gear, poses)], chain.logp + logp, clear, True, start)
+
+    @torch.no_grad()
+    def decode(self, bev: torch.Tensor, target_pose: torch.Tensor,
+               selectors: list[CandidateSelector]) -> list[list[Candidate]]:
+        """Candidates of each scene, ranked by ``selectors[b].rank`` (safe, at the target, score).
+
+        Args:
+            bev: ``(B, 3, H, W)`` network input.
+            target_pose: ``(B, 3)`` target in the ego frame of each start.
+            selectors: one per scene, on that scene's OCC raster.
+
+        Returns:
+            Per scene, up to ``width`` candidates (ego frame) best first; ``score`` is the
+            softmax of the chains' log-probabilities over the scene's candidates.
+        """
+        cfg, mcfg = self.config, self.model.config
+        pad = mcfg.pad_index
+        b = bev.shape[0]
+        targets = target_pose.double().cpu().numpy()
+        scene = self.model.encode(bev, target_pose)
+        d = self.model.decode(scene, bev.new_zeros(b, 1, 3))
+        logp = F.log_softmax(d["score_logits"][:, 0].double(), dim=-1).cpu().numpy()  # (B, 2, N_q)
+        ds, kappa = d["ds"][:, 0].double().cpu().numpy(), d["kappa"][:, 0].double().cpu().numpy()
+        beams: list[list[_Chain]] = []
+        for i in range(b):
+            first = []
+            for row, gear in ((0, 1), (1, -1)):
+                for q in np.argsort(-logp[i, row, :pad], kind="stable")[: cfg.first_branch]:
+                    first.append(self._extend(_Chain(), gear, ds[i, row, q], kappa[i, row, q], logp[i, row, q],
+                                              selectors[i]))
+            beams.append(self._prune(first, selectors[i], targets[i]))
+        for _ in range(1, mcfg.n_segments):
+            if not any(c.alive for beam in beams for c in beam):
+                break
+            w = max(len(beam) for beam in beams)
+            starts = np.zeros((b, w, 3))
+            for i, beam in enumerate(beams):
+                for k, c in enumerate(beam):
+                    starts[i, k] = c.start
+            d = self.model.decode(scene, torch.as_tensor(starts, dtype=bev.dtype, device=bev.device))
+            logp = F.log_softmax(d["score_logits"].double(), dim=-1).cpu().numpy()  # (B, W, 2, N_q)
+            valid = d["valid_logits"].double().cpu().numpy()
+            ds, kappa = d["ds"].double().cpu().numpy(), d["kappa"].double().cpu().numpy()
+            for i, beam in enumerate(beams):
+                grown: list[_Chain] = []
+                for k, c in enumerate(beam):
+                    if not c.alive:
+                        grown.append(c)
+                        continue
+                    gear = -c.gear
+                    row = 0 if gear > 0 else 1
+                    lp, vl = logp[i, k, row], valid[i, k, row]
+                    best = int(np.argmax(lp))
+                    # the rollout stops on an invalid best query with log(1 - validity), else on padding
+                    stop = -float(np.logaddexp(0.0, vl[best])) if best != pad and vl[best] < 0.0 else float(lp[pad])
+                    grown.append(_Chain(c.segments, c.logp + stop, c.clearance, False, c.start))
+                    order = [q for q in np.argsort(-lp[:pad], kind="stable") if vl[q] >= 0.0][: cfg.branch]
+                    for q in order:
+                        grown.append(self._extend(c, gear, ds[i, k, row, q], kappa[i, k, row, q], lp[q], selectors[i]))
+                beams[i] = self._prune(grown, selectors[i], targets[i])
+        out = []
+        for i, beam in enumerate(beams):
+            for c in beam:
+                c.alive = False  # the segment budget is spent: chains end where they are
+            lp = np.array([c.logp for c in beam])
+            score = np.exp(lp - lp.max())
+            score /= score.sum()
+            cands = [Candidate(float(s), Path(c.segments)) for s, c in zip(score, beam)]
+            order, _ = selectors[i].rank(cands, targets[i])
+            out.append([cands[j] for j in order])
+        return out
+
+    def _prune(self, chains: list[_Chain], selector: CandidateSelector, target: np.ndarray) -> list[_Chain]:
+        keys = [self._key(c, selector, target) for c in chains]
+        order = sorted(range(len(chains)), key=lambda j: -keys[j])
+        return [chains[j] for j in order[: self.config.width]]

@@ -1,0 +1,120 @@
+"""Safety-guided beam decoding: chains like the rollout's, the rollout's chains among them, safety first."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from multipark.data.features import bev_config_of
+from multipark.bev.grid import Grid
+from multipark.model import build_model, rollout_paths
+from multipark.plan import Path, Segment
+from multipark.planner.beam import BeamConfig, BeamDecoder, _Chain
+from multipark.planner.selection import CandidateSelector
+from multipark.vehicle import DEFAULT_VEHICLE
+from tests.test_model_batches import synthetic_batch, tiny_config
+
+
+def _model(seed: int = 0):
+    torch.manual_seed(seed)
+    model = build_model(tiny_config(n_segments=4)).eval()
+    model.decoder.valid_head.mlp[-1].bias.data.fill_(2.0)  # mostly valid, so chains grow
+    return model
+
+
+def _selectors(model, n: int, occ: np.ndarray | None = None) -> list[CandidateSelector]:
+    bev = bev_config_of(model.config)
+    free = np.zeros(Grid.ego(bev, np.zeros(3)).shape, np.float32)
+    return [CandidateSelector(free if occ is None else occ, bev, DEFAULT_VEHICLE) for _ in range(n)]
+
+
+def test_beam_chains_alternate_gears_join_and_fit_the_beam():
+    model = _model()
+    b = synthetic_batch(model.config, 3)
+    cfg = BeamConfig(width=5, branch=2, first_branch=3)
+    out = BeamDecoder(model, cfg).decode(b["bev"], b["target_pose"], _selectors(model, 3))
+    assert len(out) == 3
+    for cands in out:
+        assert 1 <= len(cands) <= 5
+        assert abs(sum(c.score for c in cands) - 1.0) < 1e-9
+        for c in cands:
+            segs = c.path.segments
+            assert 1 <= len(segs) <= model.config.n_segments
+            assert np.allclose(segs[0].poses[0], 0.0)
+            assert all(s.gear * t.gear == -1 for s, t in zip(segs, segs[1:]))  # alternating gears
+            assert all(np.array_equal(s.poses[-1], t.poses[0]) for s, t in zip(segs, segs[1:]))  # joined
+            steps = np.linalg.norm(np.diff(c.path.poses()[:, :2], axis=0), axis=1)
+            assert steps.max() <= cfg.max_step + 1e-9  # dense, as the plan format wants
+
+
+def test_an_unpruned_beam_contains_every_rollout_chain():
+    model = _model(1)
+    b = synthetic_batch(model.config, 2)
+    k = 2
+    ref = model.generate(b["bev"], b["target_pose"], top_k=k)
+    # branch 1: a chain may stop or continue with its best valid query, so the rollout's choice is
+    # always among the two; a width above 2k * 2^(N_s - 1) never prunes
+    beam = BeamDecoder(model, BeamConfig(width=1000, branch=1, first_branch=k))
+    out = beam.decode(b["bev"], b["target_pose"], _selectors(model, 2))
+    for i in range(2):
+        found = [[(s.gear, len(s.poses)) for s in c.path.segments] for c in out[i]]
+        for c in rollout_paths(ref, i):
+            want = [(s.gear, len(s.poses)) for s in c.path.segments]
+            match = [o for o, f in zip(out[i], found) if f == want
+                     and np.allclose(o.path.final_pose(), c.path.final_pose(), atol=1e-4)]
+            assert match, f"scene {i}: rollout chain {want} is not in the beam"
+    assert any(len(c.path.segments) > 1 for cands in out for c in cands)
+
+
+def _straight(y: float, logp: float, alive: bool, clearance: float) -> _Chain:
+    x = np.linspace(0.0, 8.0, 33)
+    poses = np.stack([x, np.full_like(x, y), np.zeros_like(x)], axis=-1)
+    return _Chain([Segment(1, poses)], logp, clearance, alive, poses[-1].copy())
+
+
+def test_pruning_keeps_safe_chains_before_likely_ones_and_drops_misses():
+    model = _model()
+    sel = _selectors(model, 1)[0]
+    target = np.array([8.0, 0.0, 0.0])
+    dec = BeamDecoder(model, BeamConfig(width=2))
+    unsafe_likely = _straight(0.0, -0.1, True, clearance=-0.3)
+    safe = _straight(0.0, -5.0, True, clearance=0.4)
+    missed = _straight(2.0, -1.0, False, clearance=0.4)  # stopped 2 m beside the target
+    arrived = _straight(0.0, -6.0, False, clearance=0.4)  # stopped at the target
+    kept = dec._prune([unsafe_likely, safe, missed, arrived], sel, target)
+    assert kept == [safe, arrived]
+    assert dec._prune([unsafe_likely, missed], sel, target) == [missed, unsafe_likely]
+
+
+def test_beam_decoding_steers_around_an_obstacle_the_rollout_hits():
+    """A block in front of the ego: the beam's best candidate stays clear when a clear chain exists."""
+    model = _model(2)
+    bev = bev_config_of(model.config)
+    grid = Grid.ego(bev, np.zeros(3))
+    c = grid.local_centres()
+    b = synthetic_batch(model.config, 2)
+    exercised = 0
+    for x0 in (1.0, 3.0, -4.0):
+        occ = ((c[..., 0] >= x0) & (c[..., 0] <= x0 + 1.0) & (np.abs(c[..., 1]) <= 1.5)).astype(np.float32)
+        sels = _selectors(model, 2, occ)
+        beam = BeamDecoder(model, BeamConfig(width=8, branch=3, first_branch=4))
+        out = beam.decode(b["bev"], b["target_pose"], sels)
+        ref = model.generate(b["bev"], b["target_pose"], top_k=4)
+        for i in range(2):
+            roll = [sels[i].clearance(p.path.poses()) for p in rollout_paths(ref, i)]
+            best = sels[i].clearance(out[i][0].path.poses())
+            # the beam searches a superset of first segments and keeps clear chains first
+            assert best >= 0.0 or max(roll) < 0.0
+            exercised += max(roll) >= 0.0 and roll[0] < 0.0  # the rollout's own best chain hits the block
+    assert exercised
+
+
+def test_bad_beam_sizes_and_models_are_refused():
+    model = _model()
+    with pytest.raises(ValueError, match="beam.width"):
+        BeamConfig(width=0)
+    with pytest.raises(ValueError, match="at most"):
+        BeamDecoder(model, BeamConfig(branch=99))
+    with pytest.raises(ValueError, match="segment-query"):
+        BeamDecoder(torch.nn.Linear(2, 2))
