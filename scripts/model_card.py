@@ -29,7 +29,10 @@ from multipark.io.atomic import write_bytes_atomic, write_json_atomic
 from multipark.io.scene_io import read_scenes
 from multipark.metrics.evaluate import evaluate
 from multipark.plan import PlanFile
+from multipark.planner.beam import BeamConfig
 from multipark.planner.learned import LearnedPlanner
+
+BEAM = BeamConfig()  # the sizes `multipark plan` uses by default
 
 COLS = [("succ_rate", "succ", "{:.3f}"), ("coll_rate", "coll rate", "{:.3f}"), ("coll_prop", "coll prop", "{:.4f}"),
         ("long_offset", "long [m]", "{:.3f}"), ("lat_offset", "lat [m]", "{:.3f}"),
@@ -134,8 +137,9 @@ def main() -> None:
              "Fixed test suites (`multipark suites`, 200 scenes per difficulty, seed 1001, mixed slot types, never "
              "trained on) and the 125 real Dragon Lake Parking scenes (`dlp`), scored by `multipark evaluate` "
              "(DESIGN.md §3). Rates are fractions of all scenes. `shipped` is the planner as `multipark plan` "
-             "runs it: safety-guided beam decoding (multipark/planner/beam.py: several queries tried at every "
-             "segment, chains that stay clear of the OCC raster the network saw kept first), the candidates "
+             f"runs it: safety-guided beam decoding (multipark/planner/beam.py: {BEAM.branch} queries tried per "
+             f"chain at every segment, the {BEAM.width} chains of a scene that stay clear of the OCC raster the "
+             "network saw kept first, most probable first), the candidates "
              "then ranked by safety and quality (multipark/planner/selection.py). `rollout` rows decode with the "
              "paper's argmax rollout instead (`--decoding rollout`) and rank its candidates the same way; "
              "`rollout, best score` takes the network's highest-scoring chain (`--decoding rollout --selection "

@@ -137,7 +137,7 @@ def test_gt_path_keeps_cusps_and_ends_and_tokens_round_trip():
     assert all(torch.allclose(p, path[i, 1:, :2], atol=0.26) for i, p in enumerate(back))  # half a 0.5 m bin
 
 
-def test_trained_checkpoint_plans_with_its_kind(tmp_path):
+def test_trained_checkpoint_plans_with_its_kind(tmp_path, capsys):
     cfg = TrainConfig(model=tiny_config(**KINDS["parkinge2e"]), loss=LossConfig(rollout_top_k=1),
                       noise=NoiseConfig(enabled=False), batch_size=2, stage1_steps=3, stage2_steps=1,
                       warmup_steps=1, log_every=1, val_every=0, ckpt_every=100, progress=False, num_threads=1,
@@ -159,7 +159,12 @@ def test_trained_checkpoint_plans_with_its_kind(tmp_path):
         import argparse
         plan_cmd.run(argparse.Namespace(scenes=str(tmp_path / "s.json"), out=str(out), checkpoint=str(final),
                                         method="multipark", top_k=1, selection="safety", threads=1,
-                                        no_progress=True))
+                                        no_progress=True, decoding="auto", beam_width=16, beam_branch=4))
+    assert json.loads(out.read_text())["decoding"] == "rollout"  # auto: a baseline decodes its own way
+    capsys.readouterr()
+    code = main(["plan", str(tmp_path / "s.json"), "--out", str(out), "--checkpoint", str(final), "--decoding", "beam"])
+    err = capsys.readouterr().err
+    assert code == 2 and "segment-query" in err and "--decoding rollout" in err
 
 
 def test_configs_share_the_multipark_budget():

@@ -239,6 +239,7 @@ def test_a_recorded_config_matches_up_to_new_fields_left_at_their_default():
     from multipark.training.config import load_config
 
     cfg = load_config(resolve_config("goalstatus_cpu"))
+    cfg.noise.psd_drop_prob = 0.0  # as the packaged benchmark spec sets it for every run
     old = cfg.to_dict()
     del old["noise"]["psd_drop_prob"]  # a record written before the field existed
     old["num_threads"] = 7  # speed only

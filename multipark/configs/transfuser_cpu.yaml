@@ -74,14 +74,15 @@ noise:
   shift_max_px: 2
   slot_jitter_prob: 0.3
   slot_jitter_max_px: 1
+  psd_drop_prob: 0.3       # unmarked lots, as in multipark_cpu
 vehicle: {}                # the default vehicle (DESIGN.md §5)
 seed: 0
 device: cpu
 num_threads: 2
 batch_size: 16
 num_workers: 0
-stage1_steps: 6000
-stage2_steps: 300          # 0: ablation "w/o argmax finetuning"
+stage1_steps: 7000
+stage2_steps: 400          # 0: ablation "w/o argmax finetuning"
 lr: 0.0005
 stage2_lr: 0.0001
 min_lr_ratio: 0.05

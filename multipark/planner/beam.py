@@ -43,8 +43,8 @@ from multipark.planner.selection import CandidateSelector
 class BeamConfig:
     """Sizes and penalties of the beam (module docstring)."""
 
-    width: int = 8  # chains kept per scene after each segment
-    branch: int = 3  # best valid queries of its gear a chain may continue with
+    width: int = 16  # chains kept per scene after each segment
+    branch: int = 4  # best valid queries of its gear a chain may continue with
     first_branch: int = 4  # first-segment queries per gear
     unsafe_penalty: float = 1000.0  # [log-prob] for a chain closer than min_clearance to an obstacle
     miss_penalty: float = 100.0  # [log-prob] for a stopped chain away from the target (+ its error in m)
