@@ -28,6 +28,7 @@ import time  # noqa: E402
 from functools import partial  # noqa: E402
 
 import numpy as np  # noqa: E402
+from machine import cpu_name  # noqa: E402  (benchmarks/machine.py, beside this script)
 
 from multipark.collision import ExactCollisionChecker  # noqa: E402
 from multipark.expert import ExpertPlanner  # noqa: E402
@@ -38,17 +39,6 @@ from multipark.scenes.model import Scene  # noqa: E402
 DIFFICULTIES = ("normal", "complex", "extreme")
 SLOT_TYPES = ("perpendicular", "parallel", "angled")
 DLP_DEFAULT = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "data", "dlp_dev.json")
-
-
-def _cpu_name() -> str:
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
 
 
 def _candidate_ok(scene: Scene, path, exact: ExactCollisionChecker) -> bool:
@@ -169,7 +159,7 @@ def main(argv: list[str] | None = None) -> int:
         + (f"; DLP: `{os.path.normpath(args.dlp)}`" if args.dlp and os.path.exists(args.dlp) else ""),
         f"- budget: {args.time_limit:g} s per scene, one scene per process, "
         f"{args.workers} process{'es' if args.workers > 1 else ''} at once, BLAS threads 1",
-        f"- machine: {_cpu_name()}, {os.cpu_count()} logical CPUs, Python {platform.python_version()}, "
+        f"- machine: {cpu_name()}, {os.cpu_count()} logical CPUs, Python {platform.python_version()}, "
         f"numpy {np.__version__}, {platform.system()} {platform.release()}",
         f"- wall time: {wall:.0f} s", "",
         format_rows(rows), "",

@@ -1,0 +1,113 @@
+"""Benchmark of the learned planner's decodings: the paper's rollout against beam decoding of several sizes.
+
+The scenes are a tuning set, apart from the fixed test suites (seed 1001) and the training
+seeds: ``--n`` generated scenes per difficulty (mixed slot types) from ``--seed`` (default 2024).
+The shipped beam sizes were chosen on this set, so the test-suite figures of the model card stay
+untouched by the choice. Each configuration plans every scene at batch 1, one thread, and is
+scored by the metrics module that ``multipark evaluate`` uses. Prints a Markdown table with
+machine information (``--out`` also writes it). ``--workers K`` runs K difficulties at once in
+single-threaded processes.
+
+    python benchmarks/bench_beam.py --n 60 --seed 2024 --beams 8x3,16x4,32x5 --workers 2 --out docs/benchmarks/beam.md
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")  # one core, before numpy loads
+
+import argparse  # noqa: E402
+import multiprocessing  # noqa: E402
+import platform  # noqa: E402
+import time  # noqa: E402
+from functools import partial  # noqa: E402
+
+import numpy as np  # noqa: E402
+from machine import cpu_name  # noqa: E402  (benchmarks/machine.py, beside this script)
+
+DIFFICULTIES = ("normal", "complex", "extreme")
+
+
+def _configs(beams: str) -> list[tuple[str, dict]]:
+    out = [("rollout", {})]
+    for item in filter(None, beams.split(",")):
+        w, b = item.lower().split("x")
+        out.append((f"beam {int(w)} x {int(b)}", {"width": int(w), "branch": int(b)}))
+    return out
+
+
+def _run(difficulty: str, checkpoint: str | None, n: int, seed: int, beams: str, top_k: int) -> list[dict]:
+    """Every configuration on one difficulty (a top-level function for worker processes)."""
+    import torch
+
+    from multipark.metrics.evaluate import evaluate
+    from multipark.plan import PlanFile
+    from multipark.planner.beam import BeamConfig
+    from multipark.planner.learned import LearnedPlanner
+    from multipark.scenes.generator import generate_scenes
+
+    torch.set_num_threads(1)
+    scenes = generate_scenes(difficulty, "mixed", n, seed)
+    rows = []
+    for label, kw in _configs(beams):
+        decoding = "rollout" if not kw else "beam"
+        planner = LearnedPlanner(checkpoint, top_k=top_k, decoding=decoding, beam_config=BeamConfig(**kw))
+        times, plans = [], []
+        for s in scenes:
+            t0 = time.perf_counter()
+            plans.append(planner.plan(s))
+            times.append((time.perf_counter() - t0) * 1000.0)
+        m = evaluate(scenes, PlanFile(planner="multipark", plans=plans), progress=False)["overall"]
+        rows.append({"difficulty": difficulty, "config": label, "succ": m["succ_rate"], "coll": m["coll_rate"],
+                     "median_ms": float(np.median(times)), "p95_ms": float(np.percentile(times, 95))})
+    return rows
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--checkpoint", default=None, help="weights (default: the shipped checkpoint)")
+    ap.add_argument("--n", type=int, default=60, help="scenes per difficulty")
+    ap.add_argument("--seed", type=int, default=2024, help="scene seed (not the test suites' 1001)")
+    ap.add_argument("--beams", default="8x3,16x4,32x5", help="beam sizes WIDTHxBRANCH, comma-separated")
+    ap.add_argument("--top-k", type=int, default=4, help="first-segment branches per gear")
+    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--out", default="")
+    args = ap.parse_args()
+    if args.seed == 1001:
+        ap.error("seed 1001 is the fixed test suites'; tune on another")
+    t0 = time.perf_counter()
+    work = partial(_run, checkpoint=args.checkpoint, n=args.n, seed=args.seed, beams=args.beams, top_k=args.top_k)
+    if args.workers > 1:
+        with multiprocessing.get_context("spawn").Pool(args.workers) as pool:
+            results = pool.map(work, DIFFICULTIES)
+    else:
+        results = [work(d) for d in DIFFICULTIES]
+    rows = [r for part in results for r in part]
+    labels = [c for c, _ in _configs(args.beams)]
+    lines = ["# Learned planner: rollout vs beam decoding", "",
+             f"`python benchmarks/bench_beam.py --n {args.n} --seed {args.seed} --beams {args.beams} "
+             f"--workers {args.workers}{' --out ' + args.out if args.out else ''}`", "",
+             f"- Machine: {cpu_name()}, {os.cpu_count()} cores, {platform.platform()}; batch 1, one thread per "
+             f"process, {args.workers} process(es) at once; {time.perf_counter() - t0:.0f} s wall.",
+             f"- Checkpoint: {args.checkpoint or 'the shipped default'}; {args.top_k} first-segment branches per gear.",
+             f"- Scenes: {args.n} per difficulty, generated with seed {args.seed}, mixed slot types "
+             "(a tuning set: not the fixed test suites).",
+             "- Cells: success rate / collision rate / median ms / p95 ms of the whole `plan` per scene.", "",
+             "| decoding | " + " | ".join(DIFFICULTIES) + " |", "|---|" + "---|" * len(DIFFICULTIES)]
+    for label in labels:
+        cells = []
+        for d in DIFFICULTIES:
+            r = next(x for x in rows if x["difficulty"] == d and x["config"] == label)
+            cells.append(f"{r['succ']:.3f} / {r['coll']:.3f} / {r['median_ms']:.0f} / {r['p95_ms']:.0f}")
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    text = "\n".join(lines) + "\n"
+    print(text)
+    if args.out:
+        with open(args.out, "w", encoding="utf-8") as f:
+            f.write(text)
+
+
+if __name__ == "__main__":
+    main()
