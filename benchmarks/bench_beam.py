@@ -8,7 +8,7 @@ scored by the metrics module that ``multipark evaluate`` uses. Prints a Markdown
 machine information (``--out`` also writes it). ``--workers K`` runs K difficulties at once in
 single-threaded processes.
 
-    python benchmarks/bench_beam.py --n 60 --seed 2024 --beams 8x3,16x4,32x5 --workers 2 --out docs/benchmarks/beam.md
+    python benchmarks/bench_beam.py --n 60 --seed 2024 --beams 16x4x8,8x3,16x4,32x5 --workers 2 --out docs/benchmarks/beam.md
 """
 
 from __future__ import annotations
@@ -27,14 +27,18 @@ from functools import partial  # noqa: E402
 import numpy as np  # noqa: E402
 from machine import cpu_name  # noqa: E402  (benchmarks/machine.py, beside this script)
 
+from multipark.planner.beam import BeamConfig  # noqa: E402
+
 DIFFICULTIES = ("normal", "complex", "extreme")
 
 
 def _configs(beams: str) -> list[tuple[str, dict]]:
     out = [("rollout", {})]
     for item in filter(None, beams.split(",")):
-        w, b = item.lower().split("x")
-        out.append((f"beam {int(w)} x {int(b)}", {"width": int(w), "branch": int(b)}))
+        w, b, *n = (int(v) for v in item.lower().split("x"))
+        kw = {"width": w, "branch": b, **({"max_segments": n[0]} if n else {})}
+        segs = kw.get("max_segments", BeamConfig.max_segments)
+        out.append((f"beam {w} x {b}, {segs} segments", kw))
     return out
 
 
@@ -44,7 +48,6 @@ def _run(difficulty: str, checkpoint: str | None, n: int, seed: int, beams: str,
 
     from multipark.metrics.evaluate import evaluate
     from multipark.plan import PlanFile
-    from multipark.planner.beam import BeamConfig
     from multipark.planner.learned import LearnedPlanner
     from multipark.scenes.generator import generate_scenes
 
@@ -70,7 +73,8 @@ def main() -> None:
     ap.add_argument("--checkpoint", default=None, help="weights (default: the shipped checkpoint)")
     ap.add_argument("--n", type=int, default=60, help="scenes per difficulty")
     ap.add_argument("--seed", type=int, default=2024, help="scene seed (not the test suites' 1001)")
-    ap.add_argument("--beams", default="8x3,16x4,32x5", help="beam sizes WIDTHxBRANCH, comma-separated")
+    ap.add_argument("--beams", default="16x4x8,8x3,16x4,32x5",
+                    help="beam sizes WIDTHxBRANCH[xSEGMENTS], comma-separated (segments: default of BeamConfig)")
     ap.add_argument("--top-k", type=int, default=4, help="first-segment branches per gear")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--out", default="")

@@ -159,7 +159,8 @@ def test_trained_checkpoint_plans_with_its_kind(tmp_path, capsys):
         import argparse
         plan_cmd.run(argparse.Namespace(scenes=str(tmp_path / "s.json"), out=str(out), checkpoint=str(final),
                                         method="multipark", top_k=1, selection="safety", threads=1,
-                                        no_progress=True, decoding="auto", beam_width=16, beam_branch=4))
+                                        no_progress=True, decoding="auto", beam_width=16, beam_branch=4,
+                                        beam_segments=12))
     assert json.loads(out.read_text())["decoding"] == "rollout"  # auto: a baseline decodes its own way
     capsys.readouterr()
     code = main(["plan", str(tmp_path / "s.json"), "--out", str(out), "--checkpoint", str(final), "--decoding", "beam"])

@@ -40,7 +40,7 @@ def test_beam_chains_alternate_gears_join_and_fit_the_beam():
         assert abs(sum(c.score for c in cands) - 1.0) < 1e-9
         for c in cands:
             segs = c.path.segments
-            assert 1 <= len(segs) <= model.config.n_segments
+            assert 1 <= len(segs) <= cfg.max_segments
             assert np.allclose(segs[0].poses[0], 0.0)
             assert all(s.gear * t.gear == -1 for s, t in zip(segs, segs[1:]))  # alternating gears
             assert all(np.array_equal(s.poses[-1], t.poses[0]) for s, t in zip(segs, segs[1:]))  # joined
@@ -55,7 +55,7 @@ def test_an_unpruned_beam_contains_every_rollout_chain():
     ref = model.generate(b["bev"], b["target_pose"], top_k=k)
     # branch 1: a chain may stop or continue with its best valid query, so the rollout's choice is
     # always among the two; a width above 2k * 2^(N_s - 1) never prunes
-    beam = BeamDecoder(model, BeamConfig(width=1000, branch=1, first_branch=k))
+    beam = BeamDecoder(model, BeamConfig(width=1000, branch=1, first_branch=k, max_segments=None))
     out = beam.decode(b["bev"], b["target_pose"], _selectors(model, 2))
     for i in range(2):
         found = [[(s.gear, len(s.poses)) for s in c.path.segments] for c in out[i]]
@@ -114,6 +114,8 @@ def test_bad_beam_sizes_and_models_are_refused():
     model = _model()
     with pytest.raises(ValueError, match="beam.width"):
         BeamConfig(width=0)
+    with pytest.raises(ValueError, match="beam.max_segments"):
+        BeamConfig(max_segments=0)
     with pytest.raises(ValueError, match="at most"):
         BeamDecoder(model, BeamConfig(branch=99))
     with pytest.raises(ValueError, match="segment-query"):

@@ -41,6 +41,9 @@ def add_parser(sub) -> None:
                    help=f"beam decoding: chains kept per scene after each segment (default: {BeamConfig.width})")
     p.add_argument("--beam-branch", type=positive_int, default=BeamConfig.branch,
                    help=f"beam decoding: queries a chain may continue with (default: {BeamConfig.branch})")
+    p.add_argument("--beam-segments", type=positive_int, default=BeamConfig.max_segments,
+                   help="beam decoding: most segments per chain, possibly more than the model was trained with "
+                        f"(default: {BeamConfig.max_segments})")
     p.add_argument("--threads", type=positive_int, default=1, help="torch threads (default: 1)")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(run=run)
@@ -58,7 +61,7 @@ def run(args) -> int:
     scenes = read_scenes(args.scenes, require_scenes=True)
     torch.set_num_threads(args.threads)
     ckpt = args.checkpoint or DEFAULT_CHECKPOINT
-    beam = BeamConfig(width=args.beam_width, branch=args.beam_branch)
+    beam = BeamConfig(width=args.beam_width, branch=args.beam_branch, max_segments=args.beam_segments)
     try:  # InputError: not a usable checkpoint
         planner = LearnedPlanner(ckpt, top_k=args.top_k, selection=args.selection, decoding=args.decoding,
                                  beam_config=beam)
@@ -75,7 +78,7 @@ def run(args) -> int:
     write_plans(args.out, PlanFile(planner=planner.name, plans=plans,
                                    extra={"checkpoint": str(ckpt), "top_k": args.top_k,
                                           "selection": args.selection, "decoding": planner.decoding,
-                                          **({"beam": {"width": beam.width, "branch": beam.branch}}
+                                          **({"beam": {"width": beam.width, "branch": beam.branch, "max_segments": beam.max_segments}}
                                              if planner.decoding == "beam" else {})}))
     sys.stdout.write(f"planned {sum(p.ok for p in plans)}/{len(plans)} scenes; wrote {args.out}\n")
     return 0

@@ -17,7 +17,10 @@ probabilities decide. Every chain the rollout can produce is in the search space
 option at each step is scored as the rollout scores it (the padding query's log-probability,
 or ``log(1 − validity)`` when the best query is invalid), and a chain continues only with
 valid queries. The first segment branches into the ``first_branch`` best queries of each gear,
-as the rollout's ``top_k`` does. Each next segment is decoded from the chain's end as the
+as the rollout's ``top_k`` does. A chain may have up to ``max_segments`` segments, by default
+more than the ``N_s`` the model was trained with: the decoder sees only the scene and the
+segment's start, so it can be asked for more moves, and tight aisles need them (measured on a
+tuning set, ``benchmarks/bench_beam.py``); ``None`` keeps the rollout's ``N_s``. Each next segment is decoded from the chain's end as the
 rollout integrates it (one RK2 step per piece); the paths themselves are integrated densely
 (at most 0.25 m steps, joints exact), as :func:`multipark.model.paths.rollout_paths` does.
 
@@ -49,10 +52,11 @@ class BeamConfig:
     unsafe_penalty: float = 1000.0  # [log-prob] for a chain closer than min_clearance to an obstacle
     miss_penalty: float = 100.0  # [log-prob] for a stopped chain away from the target (+ its error in m)
     max_step: float = 0.25  # [m] dense integration step of the segments
+    max_segments: int | None = 12  # segments per chain; None: the model's N_s (the rollout's limit)
 
     def __post_init__(self) -> None:
-        for name in ("width", "branch", "first_branch"):
-            if getattr(self, name) < 1:
+        for name in ("width", "branch", "first_branch", "max_segments"):
+            if getattr(self, name) is not None and getattr(self, name) < 1:
                 raise ValueError(f"beam.{name} must be at least 1, got {getattr(self, name)}")
 
 
@@ -146,7 +150,7 @@ class BeamDecoder:
                     first.append(self._extend(_Chain(), gear, ds[i, row, q], kappa[i, row, q], logp[i, row, q],
                                               selectors[i]))
             beams.append(self._prune(first, selectors[i], targets[i]))
-        for _ in range(1, mcfg.n_segments):
+        for _ in range(1, cfg.max_segments or mcfg.n_segments):
             if not any(c.alive for beam in beams for c in beam):
                 break
             w = max(len(beam) for beam in beams)
