@@ -67,10 +67,12 @@ def test_an_unpruned_beam_contains_every_rollout_chain():
     assert any(len(c.path.segments) > 1 for cands in out for c in cands)
 
 
-def _straight(y: float, logp: float, alive: bool, clearance: float) -> _Chain:
+def _straight(y: float, logp: float, alive: bool, clearance: float, sel: CandidateSelector,
+              target: np.ndarray) -> _Chain:
     x = np.linspace(0.0, 8.0, 33)
     poses = np.stack([x, np.full_like(x, y), np.zeros_like(x)], axis=-1)
-    return _Chain([Segment(1, poses)], logp, clearance, alive, poses[-1].copy())
+    return _Chain([Segment(1, poses)], logp, clearance, alive, poses[-1].copy(),
+                  0.0 if alive else sel.miss(poses[-1], target))
 
 
 def test_pruning_keeps_safe_chains_before_likely_ones_and_drops_misses():
@@ -78,13 +80,14 @@ def test_pruning_keeps_safe_chains_before_likely_ones_and_drops_misses():
     sel = _selectors(model, 1)[0]
     target = np.array([8.0, 0.0, 0.0])
     dec = BeamDecoder(model, BeamConfig(width=2))
-    unsafe_likely = _straight(0.0, -0.1, True, clearance=-0.3)
-    safe = _straight(0.0, -5.0, True, clearance=0.4)
-    missed = _straight(2.0, -1.0, False, clearance=0.4)  # stopped 2 m beside the target
-    arrived = _straight(0.0, -6.0, False, clearance=0.4)  # stopped at the target
-    kept = dec._prune([unsafe_likely, safe, missed, arrived], sel, target)
+    unsafe_likely = _straight(0.0, -0.1, True, -0.3, sel, target)
+    safe = _straight(0.0, -5.0, True, 0.4, sel, target)
+    missed = _straight(2.0, -1.0, False, 0.4, sel, target)  # stopped 2 m beside the target
+    arrived = _straight(0.0, -6.0, False, 0.4, sel, target)  # stopped at the target
+    assert abs(missed.miss - 2.0) < 1e-9 and arrived.miss == 0.0
+    kept = dec._prune([unsafe_likely, safe, missed, arrived], sel)
     assert kept == [safe, arrived]
-    assert dec._prune([unsafe_likely, missed], sel, target) == [missed, unsafe_likely]
+    assert dec._prune([unsafe_likely, missed], sel) == [missed, unsafe_likely]
 
 
 def test_beam_decoding_steers_around_an_obstacle_the_rollout_hits():

@@ -74,6 +74,7 @@ class _Chain:
     clearance: float = float("inf")
     alive: bool = True
     start: np.ndarray = field(default_factory=lambda: np.zeros(3))  # next segment's start, as the rollout integrates it
+    miss: float = 0.0  # endpoint error [m] once stopped (CandidateSelector.miss), 0 at the target
 
     @property
     def end(self) -> np.ndarray:
@@ -103,14 +104,12 @@ class BeamDecoder:
         self.model = model
         self.config = config
 
-    def _key(self, chain: _Chain, selector: CandidateSelector, target: np.ndarray) -> float:
+    def _key(self, chain: _Chain, selector: CandidateSelector) -> float:
         k = chain.logp
         if chain.clearance < selector.config.min_clearance:
             k -= self.config.unsafe_penalty
-        if not chain.alive:
-            r = selector.report(Candidate(0.0, Path(chain.segments)), target)
-            if not r.reaches:
-                k -= self.config.miss_penalty + r.long_offset + r.lat_offset + selector.wheelbase * r.yaw_offset
+        if not chain.alive and chain.miss > 0.0:
+            k -= self.config.miss_penalty + chain.miss
         return k
 
     def _extend(self, chain: _Chain, gear: int, ds: float, kappa: np.ndarray, logp: float,
@@ -149,7 +148,7 @@ class BeamDecoder:
                 for q in np.argsort(-logp[i, row, :pad], kind="stable")[: cfg.first_branch]:
                     first.append(self._extend(_Chain(), gear, ds[i, row, q], kappa[i, row, q], logp[i, row, q],
                                               selectors[i]))
-            beams.append(self._prune(first, selectors[i], targets[i]))
+            beams.append(self._prune(first, selectors[i]))
         for _ in range(1, cfg.max_segments or mcfg.n_segments):
             if not any(c.alive for beam in beams for c in beam):
                 break
@@ -174,11 +173,12 @@ class BeamDecoder:
                     best = int(np.argmax(lp))
                     # the rollout stops on an invalid best query with log(1 - validity), else on padding
                     stop = -float(np.logaddexp(0.0, vl[best])) if best != pad and vl[best] < 0.0 else float(lp[pad])
-                    grown.append(_Chain(c.segments, c.logp + stop, c.clearance, False, c.start))
+                    grown.append(_Chain(c.segments, c.logp + stop, c.clearance, False, c.start,
+                                        selectors[i].miss(c.end, targets[i])))
                     order = [q for q in np.argsort(-lp[:pad], kind="stable") if vl[q] >= 0.0][: cfg.branch]
                     for q in order:
                         grown.append(self._extend(c, gear, ds[i, k, row, q], kappa[i, k, row, q], lp[q], selectors[i]))
-                beams[i] = self._prune(grown, selectors[i], targets[i])
+                beams[i] = self._prune(grown, selectors[i])
         out = []
         for i, beam in enumerate(beams):
             for c in beam:
@@ -191,7 +191,7 @@ class BeamDecoder:
             out.append([cands[j] for j in order])
         return out
 
-    def _prune(self, chains: list[_Chain], selector: CandidateSelector, target: np.ndarray) -> list[_Chain]:
-        keys = [self._key(c, selector, target) for c in chains]
+    def _prune(self, chains: list[_Chain], selector: CandidateSelector) -> list[_Chain]:
+        keys = [self._key(c, selector) for c in chains]
         order = sorted(range(len(chains)), key=lambda j: -keys[j])
         return [chains[j] for j in order[: self.config.width]]

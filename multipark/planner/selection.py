@@ -90,15 +90,24 @@ class CandidateSelector:
         d = bilinear_pixels(self.esdf, self.grid.local_to_pixel(np.stack([x, y], axis=-1)))
         return float((d - self.depth).min())
 
+    def endpoint(self, final_pose: np.ndarray, target: np.ndarray) -> tuple[float, float, float, bool]:
+        """``(|Δx|, |Δy|, |Δψ|, reaches)`` of an ego-frame final pose in the target pose's frame."""
+        cfg = self.config
+        d = relative(np.asarray(target, dtype=float), np.asarray(final_pose, dtype=float))
+        lon, lat, yaw = abs(float(d[0])), abs(float(d[1])), abs(float(np.arctan2(np.sin(d[2]), np.cos(d[2]))))
+        return lon, lat, yaw, lon <= cfg.reach_long and lat <= cfg.reach_lat and yaw <= cfg.reach_yaw
+
+    def miss(self, final_pose: np.ndarray, target: np.ndarray) -> float:
+        """The endpoint error ``|Δx| + |Δy| + L·|Δψ|`` [m] of a path that misses the target, 0 if it reaches it."""
+        lon, lat, yaw, reaches = self.endpoint(final_pose, target)
+        return 0.0 if reaches else lon + lat + self.wheelbase * yaw
+
     def report(self, cand: Candidate, target: np.ndarray) -> CandidateReport:
         """Clearance and endpoint offsets of one ego-frame candidate; ``target`` ``(3,)`` ego frame."""
-        cfg = self.config
         clear = self.clearance(cand.path.poses())
-        d = relative(np.asarray(target, dtype=float), cand.path.final_pose())
-        lon, lat, yaw = abs(float(d[0])), abs(float(d[1])), abs(float(np.arctan2(np.sin(d[2]), np.cos(d[2]))))
+        lon, lat, yaw, reaches = self.endpoint(cand.path.final_pose(), target)
         return CandidateReport(clearance=clear, long_offset=lon, lat_offset=lat, yaw_offset=yaw,
-                               safe=clear >= cfg.min_clearance,
-                               reaches=lon <= cfg.reach_long and lat <= cfg.reach_lat and yaw <= cfg.reach_yaw)
+                               safe=clear >= self.config.min_clearance, reaches=reaches)
 
     def rank(self, cands: list[Candidate], target: np.ndarray) -> tuple[list[int], list[CandidateReport]]:
         """Candidate indices best first, and each candidate's report (in input order)."""
