@@ -9,7 +9,7 @@ from tqdm import tqdm
 from multipark.cli.args import positive_int
 from multipark.io.atomic import check_writable
 from multipark.io.errors import InputError
-from multipark.planner.beam import BeamConfig
+from multipark.planner.beam import BeamConfig, BeamError
 from multipark.planner.selection import SELECTIONS
 
 METHODS = ("multipark", "goalstatus", "onlyreg", "parkinge2e", "parkingmlp", "transfuser",
@@ -67,10 +67,7 @@ def run(args) -> int:
                                  beam_config=beam)
     except FileNotFoundError:
         raise InputError("no such checkpoint", file=str(ckpt)) from None
-    except ValueError as e:
-        if not str(e).startswith("beam"):
-            raise
-        # beam decoding of a model without segment queries, or beam sizes out of range
+    except BeamError as e:  # beam decoding of a model without segment queries, or beam sizes out of range
         raise InputError(f"{e}; use --decoding rollout", file=str(ckpt), field="--decoding") from None
     if args.method is not None and args.method != planner.name:
         raise InputError(f"the checkpoint holds a {planner.name} model, not {args.method}", file=str(ckpt))

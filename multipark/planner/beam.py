@@ -60,6 +60,10 @@ class BeamConfig:
                 raise ValueError(f"beam.{name} must be at least 1, got {getattr(self, name)}")
 
 
+class BeamError(ValueError):
+    """Beam decoding cannot run with this model and these sizes."""
+
+
 def supports_beam(model: torch.nn.Module) -> bool:
     """Whether ``model`` decodes segment queries from given starts (MultiPark, GoalStatus, the ablations)."""
     from multipark.model.multipark_model import MultiPark
@@ -97,10 +101,10 @@ class BeamDecoder:
 
     def __init__(self, model: torch.nn.Module, config: BeamConfig = BeamConfig()):
         if not supports_beam(model):
-            raise ValueError(f"beam decoding needs a segment-query model (MultiPark), not {type(model).__name__}")
+            raise BeamError(f"beam decoding needs a segment-query model (MultiPark), not {type(model).__name__}")
         pad = model.config.pad_index
         if config.first_branch > pad or config.branch > pad:
-            raise ValueError(f"beam branch and first_branch must be at most {pad} (the queries per gear)")
+            raise BeamError(f"beam branch and first_branch must be at most {pad} (the queries per gear)")
         self.model = model
         self.config = config
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 import warnings
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -64,8 +65,6 @@ class LearnedPlanner:
     def __init__(self, checkpoint: str | Path | None = None, top_k: int = 4, device: str = "cpu",
                  selection: str = "safety", selection_config: SelectionConfig = SelectionConfig(),
                  decoding: str = "auto", beam_config: BeamConfig = BeamConfig()):
-        from dataclasses import replace
-
         from multipark.training.checkpoint import load_model
 
         if selection not in SELECTIONS:
@@ -92,14 +91,6 @@ class LearnedPlanner:
             warnings.simplefilter("ignore", BEVExtentWarning)
             f = build_features(scene, None, self.bev, max_points=1)
         return {k: torch.from_numpy(f[k]).unsqueeze(0).to(self.device) for k in ("bev", "target_pose")}
-
-    @torch.no_grad()
-    def network(self, scenes: list[Scene], feats: list[dict[str, torch.Tensor]] | None = None) -> dict[str, torch.Tensor]:
-        """The raw :meth:`MultiPark.generate` output for a batch of scenes (``feats``: their features, if built)."""
-        feats = [self.features(s) for s in scenes] if feats is None else feats
-        bev = torch.cat([f["bev"] for f in feats])
-        target = torch.cat([f["target_pose"] for f in feats])
-        return self.model.generate(bev, target, top_k=self.top_k)
 
     def _selector(self, feats: dict[str, torch.Tensor]) -> CandidateSelector:
         """The safety ranking on the OCC raster of one scene's input."""

@@ -100,6 +100,9 @@ class CandidateSelector:
     def miss(self, final_pose: np.ndarray, target: np.ndarray) -> float:
         """The endpoint error ``|Δx| + |Δy| + L·|Δψ|`` [m] of a path that misses the target, 0 if it reaches it."""
         lon, lat, yaw, reaches = self.endpoint(final_pose, target)
+        return self._miss(lon, lat, yaw, reaches)
+
+    def _miss(self, lon: float, lat: float, yaw: float, reaches: bool) -> float:
         return 0.0 if reaches else lon + lat + self.wheelbase * yaw
 
     def report(self, cand: Candidate, target: np.ndarray) -> CandidateReport:
@@ -115,7 +118,7 @@ class CandidateSelector:
 
         def key(i: int) -> tuple:
             r = reports[i]
-            miss = 0.0 if r.reaches else r.long_offset + r.lat_offset + self.wheelbase * r.yaw_offset
+            miss = self._miss(r.long_offset, r.lat_offset, r.yaw_offset, r.reaches)
             return (not r.safe, not r.reaches, miss, -cands[i].score)
 
         return sorted(range(len(cands)), key=key), reports
