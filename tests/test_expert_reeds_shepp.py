@@ -62,7 +62,8 @@ def test_batch_matches_single_and_symmetry():
 
 
 def test_shortest_is_not_longer_than_rsplan():
-    rsplan = pytest.importorskip("rsplan")
+    import rsplan  # an independent Reeds–Shepp planner (a test dependency)
+
     for a, b in _random_pairs(30, seed=2):
         other = rsplan.path(tuple(a), tuple(b), R, 0.0, 0.1)
         assert rs_length(a, b, R) <= sum(abs(s.length) for s in other.segments) + 1e-6
