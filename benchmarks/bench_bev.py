@@ -23,6 +23,7 @@ import platform  # noqa: E402
 import time  # noqa: E402
 import warnings  # noqa: E402
 from collections.abc import Callable  # noqa: E402
+from functools import partial  # noqa: E402
 
 import numpy as np  # noqa: E402
 import scipy  # noqa: E402
@@ -109,7 +110,7 @@ def main(argv: list[str] | None = None) -> None:
         cells = []
         for _, config in configs:
             for esdf in (True, False):
-                med, p95 = timed(lambda: render_bev(scene, config=config, with_esdf=esdf), args.repeats)
+                med, p95 = timed(partial(render_bev, scene, config=config, with_esdf=esdf), args.repeats)
                 cells.append(f"{med:.2f} / {p95:.2f}")
         n_poly = len(scene.obstacles) + len(scene.slots) + 1
         print(f"| {name} | {n_poly} | " + " | ".join(cells) + " |")
@@ -119,11 +120,11 @@ def main(argv: list[str] | None = None) -> None:
     print("|---|---|---:|---:|")
     rng = np.random.default_rng(args.seed)
     for name, scene in scenes:
-        build, _ = timed(lambda: GridCollisionChecker(scene), max(3, args.repeats // 10))
+        build, _ = timed(partial(GridCollisionChecker, scene), max(3, args.repeats // 10))
         checker = GridCollisionChecker(scene)
         lo, hi = scene.bounds[:2], scene.bounds[2:]
         poses = np.column_stack([rng.uniform(lo, hi, (1000, 2)), rng.uniform(-np.pi, np.pi, 1000)])
-        query, _ = timed(lambda: checker.collides(poses), args.repeats)
+        query, _ = timed(partial(checker.collides, poses), args.repeats)
         h, w = checker.grid.shape
         print(f"| {name} | {h}×{w} | {build:.1f} | {query:.2f} |")
 

@@ -72,7 +72,7 @@ class Vehicle:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "Vehicle":
+    def from_dict(cls, d: dict) -> Vehicle:
         """Build from a scene-JSON ``vehicle`` object (missing keys take defaults)."""
         return cls(**{k: float(v) for k, v in d.items() if k in cls.__dataclass_fields__})
 

@@ -30,7 +30,7 @@ class BEVConfig:
                 int(round((self.y_max - self.y_min) / self.resolution)))
 
     @classmethod
-    def paper(cls) -> "BEVConfig":
+    def paper(cls) -> BEVConfig:
         """The paper's 800 × 400 raster at 0.05 m (x ∈ [−20, 20], y ∈ [−10, 10])."""
         return cls(x_min=-20.0, x_max=20.0, y_min=-10.0, y_max=10.0, resolution=0.05)
 

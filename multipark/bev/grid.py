@@ -51,7 +51,7 @@ class Grid:
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def ego(cls, config: BEVConfig, pose) -> "Grid":
+    def ego(cls, config: BEVConfig, pose) -> Grid:
         """The BEV raster of ``config`` in the ego frame of ``pose`` (layout ``"bev"``).
 
         Args:
@@ -63,7 +63,7 @@ class Grid:
                    config.y_min, config.y_max, config.resolution, "bev")
 
     @classmethod
-    def world(cls, bounds, resolution: float) -> "Grid":
+    def world(cls, bounds, resolution: float) -> Grid:
         """An axis-aligned world raster over ``bounds = [xmin, ymin, xmax, ymax]`` (layout ``"xy"``).
 
         The extent is grown up to a whole number of cells (``x_max`` and ``y_max`` move).

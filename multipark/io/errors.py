@@ -25,7 +25,7 @@ class InputError(ValueError):
         text = ": ".join(where + [self.reason]) if where else self.reason
         return " ".join(text.split())  # one line, whatever the reason held
 
-    def located(self, *, file: str | None = None, scene: str | None = None) -> "InputError":
+    def located(self, *, file: str | None = None, scene: str | None = None) -> InputError:
         """A copy with the file and/or scene filled in where they were unknown."""
         return InputError(self.reason, file=self.file or file,
                           scene=self.scene if self.scene is not None else scene, field=self.field)

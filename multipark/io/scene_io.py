@@ -4,12 +4,9 @@ from __future__ import annotations
 
 import os
 
-import numpy as np
-
 from multipark.io.atomic import read_json, write_json_atomic
 from multipark.io.errors import InputError
-from multipark.io.fields import (as_array, as_bool, as_list, as_number, as_polygon, as_pose, as_str,
-                                 as_version, require)
+from multipark.io.fields import as_array, as_bool, as_list, as_number, as_polygon, as_pose, as_str, as_version, require
 from multipark.scenes.model import DIFFICULTIES, OBSTACLE_KINDS, SLOT_TYPES, Obstacle, Scene, Slot, Target
 from multipark.vehicle import DEFAULT_VEHICLE, Vehicle
 

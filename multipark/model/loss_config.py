@@ -52,7 +52,7 @@ class LossConfig:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "LossConfig":
+    def from_dict(cls, d: dict) -> LossConfig:
         from multipark.io.config_check import build_known
 
         return build_known(cls, d, "loss")

@@ -32,9 +32,9 @@ vehicle cannot park at all with HOPE's width. A widening goes into ``aisle_widen
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import Mapping
 
 from multipark.io.errors import InputError
 

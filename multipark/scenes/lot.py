@@ -28,7 +28,7 @@ import numpy as np
 
 from multipark.scenes.levels import Level
 from multipark.scenes.occupants import OccupantStyle, park_cars, place_boxes
-from multipark.scenes.rows import SlotRow, build_row
+from multipark.scenes.rows import build_row
 from multipark.scenes.structures import band, pillars
 from multipark.vehicle import Vehicle
 

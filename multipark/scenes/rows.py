@@ -80,7 +80,7 @@ class SlotRow:
         """``(G, 2)`` centroids of the pillar gaps."""
         return self.gaps.mean(axis=1).reshape(-1, 2)
 
-    def mirrored(self, aisle_width: float) -> "SlotRow":
+    def mirrored(self, aisle_width: float) -> SlotRow:
         """The row reflected across the aisle: ``y → aisle_width − y``.
 
         The result faces this row from the other side of an aisle ``[0, aisle_width]``; its
