@@ -1,13 +1,32 @@
-"""Small hand-built scenes and paths shared by the tests (no generator, no ../shared)."""
+"""Small hand-built scenes and paths shared by the tests (no generator), and the way to the data in ../shared."""
 
 from __future__ import annotations
 
 import copy
+import os
+from pathlib import Path as FilePath
 
 import numpy as np
+import pytest
 
 from multipark.plan import Path, Plan, PlanFile, Segment
 from multipark.scenes.model import Obstacle, Scene, Slot, Target
+
+# ``../shared/data/dlp_dev.json`` beside the repository: real scenes, absent from a fresh clone
+DLP_FILE = FilePath(__file__).resolve().parents[2] / "shared" / "data" / "dlp_dev.json"
+
+
+def dlp_file() -> FilePath:
+    """The DLP scene file beside the repository, for a test that reads it.
+
+    Skips the calling test where the file is absent, except under CI (the environment variable
+    ``CI`` set, and not to ``0`` or ``false``), where a missing file fails the test instead.
+    """
+    if not DLP_FILE.is_file():
+        if os.environ.get("CI", "").strip().lower() not in ("", "0", "false"):
+            pytest.fail(f"CI is set but the DLP scenes are missing: {DLP_FILE}", pytrace=False)
+        pytest.skip(f"the DLP scenes are not beside the project ({DLP_FILE})")
+    return DLP_FILE
 
 
 def box(cx: float, cy: float, w: float, h: float) -> np.ndarray:

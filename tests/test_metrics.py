@@ -17,7 +17,6 @@ from multipark.scenes.model import Obstacle, Scene, Target
 from multipark.vehicle import DEFAULT_VEHICLE
 
 KMAX = DEFAULT_VEHICLE.max_curvature
-DLP = "/work/shared/data/dlp_dev.json"
 
 
 def box(x0: float, y0: float, x1: float, y1: float) -> np.ndarray:
@@ -255,9 +254,10 @@ def test_evaluate_refuses_an_unknown_scene() -> None:
     assert "nowhere-7" in str(err.value) and "scene_id" in str(err.value)
 
 
-@pytest.mark.skipif(not os.path.exists(DLP), reason="the DLP scenes are not beside the project")
 def test_dlp_targets_are_free_and_covered() -> None:
-    scenes = read_scenes(DLP)[:20]
+    from tests.helpers import dlp_file
+
+    scenes = read_scenes(dlp_file())[:20]
     plans = PlanFile(planner="at-target", plans=[
         Plan(scene_id=s.id, ok=True, path=one_segment(np.stack([s.start, s.target.pose]))) for s in scenes])
     result = evaluate(scenes, plans, progress=False)
