@@ -80,12 +80,16 @@ def test_evaluate_refuses_plan_for_unknown_scene(capsys, files, tmp_path):
 
 
 def test_demo(capsys, tmp_path):
-    from multipark.planner.learned import DEFAULT_CHECKPOINT
+    from pathlib import Path
 
+    import multipark
+
+    shipped = Path(multipark.__file__).resolve().parent / "assets" / "multipark_default.pt"
+    assert shipped.is_file(), f"the shipped checkpoint is missing: {shipped}"
     code, out, err = run(capsys, "demo", "--out", str(tmp_path / "demo"))
     assert code == 0, err
     assert (tmp_path / "demo" / "plans-expert.png").exists() and "overall" in out
-    assert (tmp_path / "demo" / "plans-multipark.png").exists() == DEFAULT_CHECKPOINT.exists()
+    assert (tmp_path / "demo" / "plans-multipark.png").exists()
 
 
 def test_console_entry_point_help():
