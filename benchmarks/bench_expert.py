@@ -30,10 +30,11 @@ from functools import partial  # noqa: E402
 import numpy as np  # noqa: E402
 from machine import cpu_name  # noqa: E402  (benchmarks/machine.py, beside this script)
 
+from multipark.checks import cover_rate, path_problems  # noqa: E402
 from multipark.collision import ExactCollisionChecker  # noqa: E402
 from multipark.expert import ExpertPlanner  # noqa: E402
 from multipark.io import read_scenes  # noqa: E402
-from multipark.metrics import cover_rate, path_problems, score_plan  # noqa: E402
+from multipark.metrics import score_plan  # noqa: E402
 from multipark.scenes.model import Scene  # noqa: E402
 
 DIFFICULTIES = ("normal", "complex", "extreme")

@@ -10,6 +10,7 @@ import time
 import numpy as np
 import pytest
 
+from multipark.checks import cover_rate, path_problems
 from multipark.collision import ExactCollisionChecker, GridCollisionChecker
 from multipark.expert import BALANCED, ExpertPlanner, HybridAStar, SearchConfig, plan_scene
 from multipark.expert.diversity import path_distance
@@ -19,7 +20,6 @@ from multipark.expert.lattice import LatticeDistance
 from multipark.expert.pieces import end_pose
 from multipark.expert.refine import PathRefiner
 from multipark.expert.smoothing import SegmentSmoother, max_window_curvature, resample
-from multipark.metrics import cover_rate, path_problems
 from multipark.plan import Path
 from multipark.scenes.model import Obstacle, Scene, Slot, Target
 from multipark.vehicle import DEFAULT_VEHICLE

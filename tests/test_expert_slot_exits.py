@@ -6,11 +6,11 @@ import time
 
 import numpy as np
 
+from multipark.checks import cover_rate, path_problems
 from multipark.collision import ExactCollisionChecker, GridCollisionChecker
 from multipark.expert import BALANCED, ExpertPlanner, HybridAStar
 from multipark.expert.pieces import end_pose, sample_poses
 from multipark.expert.slot_exits import exit_manoeuvres
-from multipark.metrics import cover_rate, path_problems
 from multipark.scenes.model import Obstacle, Scene, Slot, Target
 from multipark.vehicle import DEFAULT_VEHICLE
 from tests.helpers import box, simple_scene

@@ -8,12 +8,12 @@ import time
 import numpy as np
 import pytest
 
+from multipark.checks import path_problems
 from multipark.collision import ExactCollisionChecker, GridCollisionChecker
 from multipark.expert import BALANCED, ExpertPlanner, HybridAStar
 from multipark.expert.pieces import end_pose, sample_poses
 from multipark.expert.turnarounds import TurnConfig, faces_away, turnarounds
 from multipark.geometry.se2 import wrap_angle
-from multipark.metrics import path_problems
 from multipark.scenes.model import Obstacle, Scene
 from tests.helpers import box
 from tests.test_expert_slot_exits import tight_parallel_scene

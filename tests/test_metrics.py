@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 import shapely
 
+from multipark.checks import cover_rate, path_problems
 from multipark.geometry import compose, integrate_chunk, wrap_angle
 from multipark.io import InputError, read_scenes
-from multipark.metrics import aggregate, cover_rate, evaluate, format_table, path_problems, score_plan
+from multipark.metrics import aggregate, evaluate, format_table, score_plan
 from multipark.plan import Path, Plan, PlanFile, Segment
 from multipark.scenes.model import Obstacle, Scene, Target
 from multipark.vehicle import DEFAULT_VEHICLE

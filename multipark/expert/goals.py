@@ -12,9 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from multipark.checks import cover_rate
 from multipark.collision.exact import ExactCollisionChecker
 from multipark.geometry.se2 import wrap_angle
-from multipark.metrics.scene_metrics import cover_rate
 from multipark.scenes.model import Scene
 
 

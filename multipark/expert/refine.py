@@ -3,8 +3,8 @@
 Each gear segment is sampled at exactly equal arc length along its arcs, then smoothed
 (:class:`~multipark.expert.smoothing.SegmentSmoother`, which keeps the raw segment when a
 check fails). The whole path must then pass the exact (shapely) collision check on the path
-densified to 0.1 m and the kinematic validity checks of the metrics
-(:func:`~multipark.metrics.validity.path_problems`); if the smoothed path fails, the raw one
+densified to 0.1 m and the kinematic validity checks that the metrics score with
+(:func:`~multipark.checks.path_validity.path_problems`); if the smoothed path fails, the raw one
 is tried, and if that fails too nothing is emitted.
 """
 
@@ -14,11 +14,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from multipark.checks import path_problems
 from multipark.collision.exact import ExactCollisionChecker
-from multipark.expert.pieces import Piece, sample_equal, split_gears
 from multipark.expert.clearance import ClearanceChecker
+from multipark.expert.pieces import Piece, sample_equal, split_gears
 from multipark.expert.smoothing import SegmentSmoother, SmoothingConfig
-from multipark.metrics.validity import path_problems
 from multipark.plan import Path, Segment
 from multipark.scenes.model import Scene
 

@@ -3,8 +3,6 @@
 from multipark.metrics.aggregate import aggregate
 from multipark.metrics.evaluate import evaluate, match_plans
 from multipark.metrics.report import format_table
-from multipark.metrics.scene_metrics import cover_rate, pose_offsets, score_plan
-from multipark.metrics.validity import path_problems
+from multipark.metrics.scene_metrics import pose_offsets, score_plan
 
-__all__ = ["aggregate", "evaluate", "match_plans", "format_table", "cover_rate", "pose_offsets", "score_plan",
-           "path_problems"]
+__all__ = ["aggregate", "evaluate", "match_plans", "format_table", "pose_offsets", "score_plan"]

@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
-import shapely
 
-from multipark.collision.exact import ExactCollisionChecker, as_polygon, densify
+from multipark.checks import cover_rate, path_problems
+from multipark.collision.exact import ExactCollisionChecker, densify
 from multipark.geometry.se2 import relative
-from multipark.metrics.validity import path_problems
 from multipark.plan import Path, Plan
 from multipark.scenes.model import Scene
 
@@ -27,18 +26,6 @@ def pose_offsets(final: np.ndarray, target: np.ndarray) -> tuple[float, float, f
     """
     d = relative(np.asarray(target, dtype=float), np.asarray(final, dtype=float))
     return float(abs(d[0])), float(abs(d[1])), float(np.degrees(abs(d[2])))
-
-
-def cover_rate(scene: Scene, pose: np.ndarray) -> float:
-    """area(footprint at ``pose`` ∩ target slot polygon) / area(footprint).
-
-    Args:
-        scene: gives the vehicle and the target slot polygon.
-        pose: ``(3,)`` rear-axle pose.
-    """
-    foot = shapely.Polygon(scene.vehicle.footprint(np.asarray(pose, dtype=float)))
-    slot = as_polygon(scene.target.corners)
-    return float(shapely.intersection(foot, slot).area / foot.area)
 
 
 def score_plan(scene: Scene, plan: Plan | None) -> dict:

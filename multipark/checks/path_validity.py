@@ -1,4 +1,7 @@
-"""Kinematic validity of a plan's path (DESIGN.md §2 plan format, §3 success).
+"""Kinematic validity of a path (DESIGN.md §2 plan format, §3 success).
+
+The metrics score every planner's path with these checks, and the expert runs the same ones
+on each path before it emits it.
 
 A valid path starts at the scene's start, its segments are joined and alternate gears, its
 waypoints are at most 0.5 m apart, its curvature stays within 1/R_min (measured over arc
