@@ -35,11 +35,11 @@ def test_train_then_plan_then_evaluate(tmp_path, capsys):
     assert main(["plan", str(scenes), "--checkpoint", str(weights), "--out", str(plans), "--no-progress"]) == 0
     pf = json.loads(plans.read_text())
     assert pf["planner"] == "multipark" and len(pf["plans"]) == 2
-    for p in pf["plans"]:
-        if p["ok"]:
-            start = json.loads(scenes.read_text())["scenes"][[s["scene_id"] for s in pf["plans"]].index(
-                p["scene_id"])]["start"]
-            assert p["path"]["segments"][0]["poses"][0] == start  # world frame, from the start
+    starts = {s["id"]: s["start"] for s in json.loads(scenes.read_text())["scenes"]}
+    planned = [p for p in pf["plans"] if p["ok"]]
+    assert planned, [p.get("error") for p in pf["plans"]]
+    for p in planned:
+        assert p["path"]["segments"][0]["poses"][0] == starts[p["scene_id"]]  # world frame, from the start
     assert main(["evaluate", str(scenes), str(plans), "--no-progress"]) == 0
     assert pf["decoding"] == "beam"  # the default for a MultiPark checkpoint
     rolled = tmp_path / "rolled.json"
