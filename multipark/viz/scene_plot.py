@@ -9,16 +9,14 @@ from __future__ import annotations
 
 import os
 
-import matplotlib
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.patches import Polygon as MplPolygon
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.patches import Polygon as MplPolygon  # noqa: E402
-
-from multipark.io.atomic import check_writable  # noqa: E402
-from multipark.plan import Path, Plan  # noqa: E402
-from multipark.scenes.model import Scene  # noqa: E402
+from multipark.io.atomic import check_writable
+from multipark.plan import Path, Plan
+from multipark.scenes.model import Scene
 
 _KIND_COLOR = {"car": "#7f8c8d", "pillar": "#2c3e50", "wall": "#34495e", "curb": "#a0522d", "box": "#b9770e"}
 _GEAR_COLOR = {1: "#1f77b4", -1: "#d62728"}
@@ -91,8 +89,8 @@ def save_scene_png(path: str | os.PathLike, scene: Scene, plan: Plan | None = No
     x0, y0, x1, y1 = scene.bounds
     w = 7.0
     h = max(3.0, min(10.0, w * (y1 - y0 + 2) / (x1 - x0 + 2)))
-    fig, ax = plt.subplots(figsize=(w, h))
-    draw_scene(ax, scene, plan)
+    fig = _figure(w, h)
+    draw_scene(fig.subplots(), scene, plan)
     _save(fig, path, dpi)
 
 
@@ -103,7 +101,8 @@ def save_scene_grid_png(path: str | os.PathLike, scenes: list[Scene], plans: lis
     n = len(scenes)
     cols = max(1, min(cols, n))
     rows = (n + cols - 1) // cols
-    fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 3.6 * rows), squeeze=False)
+    fig = _figure(4.6 * cols, 3.6 * rows)
+    axes = fig.subplots(rows, cols, squeeze=False)
     for k, ax in enumerate(axes.flat):
         if k < n:
             draw_scene(ax, scenes[k], plans[k] if plans else None, title=titles[k] if titles else None)
@@ -112,7 +111,14 @@ def save_scene_grid_png(path: str | os.PathLike, scenes: list[Scene], plans: lis
     _save(fig, path, dpi)
 
 
-def _save(fig, path, dpi: int) -> None:
+def _figure(width: float, height: float) -> Figure:
+    """A figure on its own Agg canvas: no pyplot, so matplotlib's backend stays whatever the caller chose."""
+    fig = Figure(figsize=(width, height))
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig: Figure, path, dpi: int) -> None:
     import tempfile
 
     fig.tight_layout()
@@ -122,6 +128,5 @@ def _save(fig, path, dpi: int) -> None:
         fig.savefig(tmp, dpi=dpi)
         os.replace(tmp, path)
     finally:
-        plt.close(fig)
         if os.path.exists(tmp):
             os.unlink(tmp)
