@@ -99,8 +99,8 @@ def lot_scenes(difficulty: str, slot_type: str, seed: int, lot_index: int, vehic
                 last = [f"no start pose found for target {j}"]
                 break
             i = lot_index * TARGETS_PER_LOT + j
-            scene = _scene(lot, placement, j, start, f"{difficulty}-{actual}-{seed:04d}-{'mixed-' if slot_type == 'mixed' else ''}{i:06d}", difficulty,
-                           vehicle)
+            sid = f"{difficulty}-{actual}-{seed:04d}-{'mixed-' if slot_type == 'mixed' else ''}{i:06d}"
+            scene = _scene(lot, placement, j, start, sid, difficulty, vehicle)
             last = scene_problems(scene, bev)
             if last:
                 break
