@@ -16,7 +16,8 @@ from multipark.model.baselines.coord_tokens import CoordTokenizer
 from multipark.model.baselines.waypoint_path import gt_path, points_to_chunks
 from multipark.model.config import METHODS
 from multipark.planner.learned import LearnedPlanner
-from multipark.training import NoiseConfig, SyntheticParkingDataset, TrainConfig, load_config, load_model, train
+from multipark.model.load import load_model
+from multipark.training import NoiseConfig, SyntheticParkingDataset, TrainConfig, load_config, train
 from multipark.training.collate import collate
 from multipark.training.step import compute_losses, train_step
 from tests.helpers import scene_dict
@@ -144,8 +145,8 @@ def test_trained_checkpoint_plans_with_its_kind(tmp_path, capsys):
                       val_max_samples=2, val_batch_size=2)
     ds = SyntheticParkingDataset(4, cfg.model, seed=1, n_points=64)
     final = train(cfg, ds, ds, tmp_path / "run")
-    model, loaded = load_model(final)
-    assert type(model).__name__ == "ParkingE2E" and loaded.model.kind == "parkinge2e"
+    loaded = load_model(final)
+    assert type(loaded.model).__name__ == "ParkingE2E" and loaded.config.kind == "parkinge2e"
     planner = LearnedPlanner(final)
     assert planner.name == "parkinge2e"
     (tmp_path / "s.json").write_text(json.dumps({"version": 1,

@@ -210,7 +210,7 @@ def test_missing_spec_and_bad_outputs_are_refused(root, capsys):
 def test_packaged_spec_resolves_and_shares_identical_runs():
     from multipark.benchmark.runs import resolve_runs
     from multipark.benchmark.spec import load_spec
-    from multipark.cli.train_cmd import resolve_config
+    from multipark.training.config import resolve_config
 
     spec = load_spec(resolve_config("benchmark_cpu"))
     runs = resolve_runs(spec)
@@ -235,7 +235,7 @@ def test_a_run_folder_from_another_config_is_refused(root, capsys):
 
 def test_a_recorded_config_matches_up_to_new_fields_left_at_their_default():
     from multipark.benchmark.runs import same_config
-    from multipark.cli.train_cmd import resolve_config
+    from multipark.training.config import resolve_config
     from multipark.training.config import load_config
 
     cfg = load_config(resolve_config("goalstatus_cpu"))

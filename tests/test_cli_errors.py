@@ -321,7 +321,8 @@ def test_train_resume_from_what_is_no_training_checkpoint(capsys, tmp_path, tiny
     assert "holds no training state" in fails(capsys, "train", "--config", cfg, "--out", run_dir, "--resume")
     state.update(optimizer={}, scheduler={}, rng=[])
     torch.save(state, run_dir / "last.pt")  # the tiny model, resumed with the default one
-    assert "another model config" in fails(capsys, "train", "--config", cfg, "--out", run_dir, "--resume")
+    msg = fails(capsys, "train", "--config", cfg, "--out", run_dir, "--resume")
+    assert "another config" in msg, msg
 
 
 # --- demo

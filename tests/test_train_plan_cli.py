@@ -2,6 +2,7 @@
 
 import json
 
+import pytest
 import yaml
 
 from multipark.cli.main import main
@@ -48,9 +49,12 @@ def test_train_then_plan_then_evaluate(tmp_path, capsys):
     pr = json.loads(rolled.read_text())
     assert pr["decoding"] == "rollout" and all(len(p["candidates"]) <= 1 for p in pr["plans"] if p["ok"])
     capsys.readouterr()
-    code = main(["plan", str(scenes), "--checkpoint", str(weights), "--out", str(rolled), "--beam-branch", "99"])
-    err = capsys.readouterr().err
+    code = main(["plan", str(scenes), "--checkpoint", str(weights), "--out", str(rolled), "--beam-branch", "20"])
+    err = capsys.readouterr().err  # more queries than the model has per gear
     assert code == 2 and "--decoding" in err and len(err.strip().splitlines()) == 1
+    with pytest.raises(SystemExit) as e:  # past any model's queries: refused by the argument parser
+        main(["plan", str(scenes), "--out", str(rolled), "--beam-branch", "99"])
+    assert e.value.code == 2 and "at most 64" in capsys.readouterr().err
 
 
 def test_plan_refuses_missing_checkpoint(tmp_path, capsys):

@@ -9,8 +9,8 @@ import pytest
 import torch
 
 from multipark.model import LossConfig, build_model
-from multipark.training import (NoiseConfig, SyntheticParkingDataset, TrainConfig, load_config, load_model, save_config,
-                                train)
+from multipark.model.load import load_model
+from multipark.training import NoiseConfig, SyntheticParkingDataset, TrainConfig, load_config, save_config, train
 from multipark.training.checkpoint import load_checkpoint, rng_state, save_checkpoint
 from multipark.training.schedule import lr_multiplier
 from multipark.training.train_loop import make_optimizer
@@ -39,8 +39,9 @@ def test_training_overfits_a_handful_of_samples(tmp_path):
     assert len(loss) == 150
     first, last = sum(loss[:5]) / 5, sum(loss[-5:]) / 5
     assert last < first / 10, (first, last)
-    model, loaded = load_model(final)
-    assert loaded.to_dict() == cfg.to_dict() and not model.training
+    loaded = load_model(final)
+    assert loaded.config.to_dict() == cfg.model.to_dict() and loaded.vehicle == cfg.get_vehicle()
+    assert load_checkpoint(final)["config"] == cfg.to_dict() and not loaded.model.training
 
 
 def test_resume_continues_exactly(tmp_path):
@@ -68,7 +69,7 @@ def test_save_load_gives_identical_outputs(tmp_path):
     opt = make_optimizer(model, cfg)
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: 1.0)
     save_checkpoint(tmp_path / "m.pt", model, opt, sched, 7, cfg, [rng_state()])
-    loaded, _ = load_model(tmp_path / "m.pt")
+    loaded = load_model(tmp_path / "m.pt").model
     b = synthetic_batch(cfg.model, 3)
     a, c = model.generate(b["bev"], b["target_pose"], 2), loaded.generate(b["bev"], b["target_pose"], 2)
     assert all(torch.equal(a[k], c[k]) for k in a)

@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 import torch
-from tqdm import tqdm
+from multipark.planner.run import plan_scenes
 
 from multipark.benchmark.eval_sets import EvalSet
 from multipark.benchmark.layout import Layout, is_newer
@@ -99,7 +99,7 @@ class Runner:
     # ------------------------------------------------------------------ training
     def train(self, run: Run) -> Path | None:
         """Train ``run`` to its end (resuming), unless it is done; returns ``final.pt`` (``None`` if unfinished)."""
-        from multipark.cli.train_cmd import check_resume
+        from multipark.training.resume import check_resume
         from multipark.training.train_loop import train
 
         folder = self.layout.run_dir(run.name)
@@ -124,7 +124,7 @@ class Runner:
 
     def _datasets(self, config):
         """The run's datasets, built when missing, opened once per call for runs that share them."""
-        from multipark.cli.train_cmd import prepare_data
+        from multipark.training.datasets import prepare_data
 
         m = config.model
         key = repr((config.data.to_dict(), m.bev_height, m.bev_width, m.bev_resolution, m.bev_x_max, m.bev_y_max,
@@ -146,20 +146,20 @@ class Runner:
                 if planner is None:
                     self._set_plan_threads()
                     planner = make_planner(self.spec, ckpt)
-                bar = tqdm(es.scenes, desc=f"plan {run.name}/{es.name}", unit="scene", disable=not self.progress,
-                           dynamic_ncols=True)
-                self._write_plans(run.name, es, planner.name, [planner.plan(s) for s in bar], {"checkpoint": str(ckpt)})
+                plans = plan_scenes(planner, es.scenes, progress=self.progress, desc=f"plan {run.name}/{es.name}")
+                self._write_plans(run.name, es, planner.name, plans, {"checkpoint": str(ckpt)})
             self._score(run.name, es)
 
     def evaluate_expert(self, sets: dict[str, EvalSet]) -> None:
         """Plan (when stale) and score (when stale) the expert on every test set."""
-        from multipark.cli.expert_cmd import plan_all
+        from multipark.expert.planner import ExpertPlanner
 
         e = self.spec.expert
         for es in sets.values():
             if not plans_fresh(self.layout, self.spec, EXPERT, es):
                 sys.stdout.write(f"benchmark: expert on {es.name} ({len(es.scenes)} scenes)\n")
-                plans = plan_all(es.scenes, time_limit=e.time_limit, workers=e.workers, progress=self.progress)
+                plans = plan_scenes(ExpertPlanner(time_limit=e.time_limit), es.scenes, workers=e.workers,
+                                    progress=self.progress, desc=f"expert/{es.name}")
                 self._write_plans(EXPERT, es, EXPERT, plans, {})
             self._score(EXPERT, es)
 

@@ -61,7 +61,7 @@ def command_line(args) -> str:
 def run(args) -> int:
     from multipark.benchmark.pipeline import Options, run_benchmark
     from multipark.benchmark.spec import load_spec
-    from multipark.cli.train_cmd import resolve_config
+    from multipark.training.config import resolve_config
     from multipark.io.atomic import check_folder_writable, check_writable
 
     spec = load_spec(resolve_config(args.config))

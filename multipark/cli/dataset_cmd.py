@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import sys
 
-from multipark.cli.args import nonneg_int, positive_int
+from multipark.cli.args import int_within, nonneg_int, positive_int
+
+MAX_DATASET_SCENES = 1_000_000  # = multipark.dataset.config's bound
 from multipark.io.errors import InputError
 
 
@@ -28,7 +30,8 @@ def add_parser(sub) -> None:
                                    "existing directory must hold a dataset of the same config.")
     p.add_argument("--out", required=True, help="dataset directory")
     p.add_argument("--config", help="dataset YAML (a 'dataset:' mapping or plain keys); defaults below")
-    p.add_argument("--scenes", type=positive_int, help="number of scenes (overrides the config)")
+    p.add_argument("--scenes", type=int_within(1, MAX_DATASET_SCENES),
+                   help=f"number of scenes, at most {MAX_DATASET_SCENES:,} (overrides the config)")
     p.add_argument("--seed", type=nonneg_int, help="generator seed (overrides the config; < 1000)")
     p.add_argument("--workers", type=positive_int, default=1, help="expert processes (default: 1)")
     p.add_argument("--shards", type=_shard_range, help="only shard indices FIRST:END (to split over machines)")

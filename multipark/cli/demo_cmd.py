@@ -24,7 +24,7 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    from multipark.cli.expert_cmd import plan_all
+    from multipark.expert.planner import ExpertPlanner
     from multipark.io.errors import InputError
     from multipark.io.plan_io import write_plans
     from multipark.io.scene_io import write_scenes
@@ -32,6 +32,7 @@ def run(args) -> int:
     from multipark.metrics.report import format_table
     from multipark.plan import PlanFile
     from multipark.planner.learned import DEFAULT_CHECKPOINT, LearnedPlanner
+    from multipark.planner.run import plan_scenes
     from multipark.scenes.generator import generate_scenes
     from multipark.viz.scene_plot import save_scene_grid_png
 
@@ -42,13 +43,12 @@ def run(args) -> int:
     scenes = [generate_scenes(d, t, 1, args.seed)[0] for d in ("normal", "complex", "extreme")
               for t in ("perpendicular", "parallel", "angled")]
     write_scenes(os.path.join(args.out, "scenes.json"), scenes)
-    planners = [("expert", plan_all(scenes, time_limit=5.0, workers=1, progress=True))]
-    if DEFAULT_CHECKPOINT.exists():
-        learned = LearnedPlanner(DEFAULT_CHECKPOINT)
-        planners.append(("multipark", [learned.plan(s) for s in scenes]))
-    else:
-        sys.stdout.write(f"no shipped checkpoint at {DEFAULT_CHECKPOINT}; showing the expert only\n")
-    for name, plans in planners:
+    if not DEFAULT_CHECKPOINT.exists():
+        raise InputError("the shipped checkpoint is missing: reinstall multipark", file=str(DEFAULT_CHECKPOINT))
+    planners = [ExpertPlanner(), LearnedPlanner(DEFAULT_CHECKPOINT)]
+    for planner in planners:
+        name = planner.name
+        plans = plan_scenes(planner, scenes)
         pf = PlanFile(planner=name, plans=plans)
         write_plans(os.path.join(args.out, f"plans-{name}.json"), pf)
         sys.stdout.write(format_table(evaluate(scenes, pf, progress=False)) + "\n")

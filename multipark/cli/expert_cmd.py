@@ -2,11 +2,7 @@
 
 from __future__ import annotations
 
-import multiprocessing as mp
 import sys
-from functools import partial
-
-from tqdm import tqdm
 
 from multipark.cli.args import positive_float, positive_int
 from multipark.io.atomic import check_writable
@@ -27,36 +23,16 @@ def add_parser(sub) -> None:
     p.set_defaults(run=run)
 
 
-def plan_all(scenes, time_limit: float, workers: int, progress: bool):
-    """Plans for ``scenes`` in order, with a progress bar, over ``workers`` processes."""
-    from multipark.expert.planner import plan_scene
-
-    job = partial(plan_scene, time_limit=time_limit)
-    bar = tqdm(total=len(scenes), desc="expert", unit="scene", disable=not progress, dynamic_ncols=True)
-    plans = []
-    try:
-        if workers > 1 and len(scenes) > 1:
-            with mp.get_context("spawn").Pool(min(workers, len(scenes))) as pool:
-                for plan in pool.imap(job, scenes, chunksize=1):
-                    plans.append(plan)
-                    bar.update(1)
-        else:
-            for scene in scenes:
-                plans.append(job(scene))
-                bar.update(1)
-    finally:
-        bar.close()
-    return plans
-
-
 def run(args) -> int:
+    from multipark.expert.planner import ExpertPlanner
     from multipark.io.plan_io import write_plans
     from multipark.io.scene_io import read_scenes
     from multipark.plan import PlanFile
+    from multipark.planner.run import plan_scenes
 
     check_writable(args.out)
     scenes = read_scenes(args.scenes, require_scenes=True)
-    plans = plan_all(scenes, args.time_limit, args.workers, not args.no_progress)
+    plans = plan_scenes(ExpertPlanner(time_limit=args.time_limit), scenes, args.workers, not args.no_progress)
     write_plans(args.out, PlanFile(planner="expert", plans=plans))
     ok = sum(p.ok for p in plans)
     sys.stdout.write(f"planned {ok}/{len(plans)} scenes; wrote {args.out}\n")

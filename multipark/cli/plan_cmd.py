@@ -4,31 +4,33 @@ from __future__ import annotations
 
 import sys
 
-from tqdm import tqdm
-
-from multipark.cli.args import positive_int
+from multipark.cli.args import int_within, positive_int
 from multipark.io.atomic import check_writable
 from multipark.io.errors import InputError
 from multipark.planner.beam import BeamConfig, BeamError
+from multipark.planner.learned import MAX_TOP_K
 from multipark.planner.selection import SELECTIONS
 
 METHODS = ("multipark", "goalstatus", "onlyreg", "parkinge2e", "parkingmlp", "transfuser",
            "transparking")  # = multipark.model.config.METHODS
+MAX_BEAM_WIDTH = 256  # chains per scene: more only costs time
+MAX_BEAM_SEGMENTS = 64  # segments per chain: far past any parking manoeuvre
 
 
 def add_parser(sub) -> None:
     p = sub.add_parser("plan", help="plan scenes with MultiPark or a baseline (the shipped MultiPark by default)",
-                       description="Rasterise each scene from its start pose, roll the model out (forward-first "
-                                   "and backward-first chains, several first-segment branches) and write plan "
-                                   "JSON v1 in world coordinates: the best path and the candidates, with the "
-                                   "planning time per scene (batch 1, one thread).")
+                       description="Rasterise each scene from its start pose, decode candidate paths with the "
+                                   "model and write plan JSON v1 in world coordinates: the selected path and the "
+                                   "candidates, with the planning time per scene (batch 1, one thread). A scene "
+                                   "for another vehicle than the checkpoint's is refused; a start that leaves the "
+                                   "scene bounds or overlaps occupied cells gets ok: false.")
     p.add_argument("scenes", help="scene file (.json)")
     p.add_argument("--out", required=True, help="plan file to write (.json)")
     p.add_argument("--checkpoint", help="checkpoint or exported weights (default: the shipped checkpoint)")
     p.add_argument("--method", choices=METHODS,
                    help="planner the checkpoint must hold (default: whatever it holds, see its model config)")
-    p.add_argument("--top-k", type=positive_int, default=4,
-                   help="first-segment branches per gear; 2·K candidates per scene (default: 4)")
+    p.add_argument("--top-k", type=int_within(1, MAX_TOP_K), default=4,
+                   help="first-segment branches per gear; 2·K candidates per scene with the rollout (default: 4)")
     p.add_argument("--selection", choices=SELECTIONS, default="safety",
                    help="how the path is chosen among the candidates: 'safety' ranks them on the OCC raster "
                         "the network saw (collision-free, then ending at the target, then score); 'score' "
@@ -37,11 +39,11 @@ def add_parser(sub) -> None:
                    help="how candidates are decoded: 'beam' tries several queries at every segment and keeps "
                         "the chains that stay clear of the OCC raster (MultiPark-type models only); 'rollout' is "
                         "the paper's argmax rollout; 'auto' is beam where the model supports it (default: auto)")
-    p.add_argument("--beam-width", type=positive_int, default=BeamConfig.width,
+    p.add_argument("--beam-width", type=int_within(1, MAX_BEAM_WIDTH), default=BeamConfig.width,
                    help=f"beam decoding: chains kept per scene after each segment (default: {BeamConfig.width})")
-    p.add_argument("--beam-branch", type=positive_int, default=BeamConfig.branch,
+    p.add_argument("--beam-branch", type=int_within(1, MAX_TOP_K), default=BeamConfig.branch,
                    help=f"beam decoding: queries a chain may continue with (default: {BeamConfig.branch})")
-    p.add_argument("--beam-segments", type=positive_int, default=BeamConfig.max_segments,
+    p.add_argument("--beam-segments", type=int_within(1, MAX_BEAM_SEGMENTS), default=BeamConfig.max_segments,
                    help="beam decoding: most segments per chain, possibly more than the model was trained with "
                         f"(default: {BeamConfig.max_segments})")
     p.add_argument("--threads", type=positive_int, default=1, help="torch threads (default: 1)")
@@ -56,6 +58,8 @@ def run(args) -> int:
     from multipark.io.scene_io import read_scenes
     from multipark.plan import PlanFile
     from multipark.planner.learned import DEFAULT_CHECKPOINT, LearnedPlanner
+    from multipark.planner.run import plan_scenes
+    from multipark.planner.start_check import same_vehicle, vehicle_text
 
     check_writable(args.out)
     scenes = read_scenes(args.scenes, require_scenes=True)
@@ -71,11 +75,16 @@ def run(args) -> int:
         raise InputError(f"{e}; use --decoding rollout", file=str(ckpt), field="--decoding") from None
     if args.method is not None and args.method != planner.name:
         raise InputError(f"the checkpoint holds a {planner.name} model, not {args.method}", file=str(ckpt))
-    plans = [planner.plan(s) for s in tqdm(scenes, desc="plan", unit="scene", disable=args.no_progress)]
-    write_plans(args.out, PlanFile(planner=planner.name, plans=plans,
-                                   extra={"checkpoint": str(ckpt), "top_k": args.top_k,
-                                          "selection": args.selection, "decoding": planner.decoding,
-                                          **({"beam": {"width": beam.width, "branch": beam.branch, "max_segments": beam.max_segments}}
-                                             if planner.decoding == "beam" else {})}))
+    for s in scenes:
+        if not same_vehicle(s.vehicle, planner.vehicle):
+            raise InputError(f"the scene is for another vehicle ({vehicle_text(s.vehicle)}) than the checkpoint "
+                             f"{ckpt} was trained for ({vehicle_text(planner.vehicle)})", file=args.scenes,
+                             scene=s.id, field="vehicle")
+    plans = plan_scenes(planner, scenes, progress=not args.no_progress, desc="plan")
+    settings = {"checkpoint": str(ckpt), "top_k": args.top_k, "selection": args.selection,
+                "decoding": planner.decoding}
+    if planner.decoding == "beam":
+        settings["beam"] = {"width": beam.width, "branch": beam.branch, "max_segments": beam.max_segments}
+    write_plans(args.out, PlanFile(planner=planner.name, plans=plans, extra=settings))
     sys.stdout.write(f"planned {sum(p.ok for p in plans)}/{len(plans)} scenes; wrote {args.out}\n")
     return 0

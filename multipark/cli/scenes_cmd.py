@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import sys
 
-from multipark.cli.args import nonneg_int, positive_int
+from multipark.cli.args import int_within, nonneg_int
+
+MAX_SCENES = 100_000  # scenes in one file (about 200 MB of JSON)
 from multipark.io.atomic import check_writable
 
 
@@ -18,7 +20,8 @@ def add_parser(sub) -> None:
     p.add_argument("--difficulty", required=True, choices=DIFFICULTY_CHOICES, help="difficulty level")
     p.add_argument("--type", dest="slot_type", default="mixed", choices=TYPE_CHOICES,
                    help="slot type; 'mixed' picks one per lot (default: mixed)")
-    p.add_argument("--count", type=positive_int, required=True, help="number of scenes")
+    p.add_argument("--count", type=int_within(1, MAX_SCENES), required=True,
+                   help=f"number of scenes, at most {MAX_SCENES:,} (one file)")
     p.add_argument("--seed", type=nonneg_int, default=0, help="random seed (default: 0)")
     p.add_argument("--out", required=True, help="output scene file (.json)")
     p.set_defaults(run=run)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from multipark.cli.args import positive_int
+from multipark.cli.args import int_within
 
 
 def add_parser(sub) -> None:
@@ -12,7 +12,8 @@ def add_parser(sub) -> None:
                        description="Write test-normal.json, test-complex.json and test-extreme.json (mixed slot "
                                    "types, seed 1001, which no training dataset may use).")
     p.add_argument("--out", required=True, help="output directory")
-    p.add_argument("--count", type=positive_int, default=200, help="scenes per difficulty (default: 200)")
+    p.add_argument("--count", type=int_within(1, 10_000), default=200,
+                   help="scenes per difficulty, at most 10,000 (default: 200)")
     p.set_defaults(run=run)
 
 

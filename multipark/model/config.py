@@ -106,3 +106,24 @@ class ModelConfig:
         from multipark.io.config_check import build_known
 
         return build_known(cls, d, "model")
+
+
+# sizes a ``model`` mapping must give as positive numbers (checked before ModelConfig divides by them)
+_POSITIVE = ("bev_height", "bev_width", "in_channels", "d_model", "n_heads", "n_dec_layers", "ffn_dim", "n_lon",
+             "n_lat", "n_segments", "n_pieces", "bev_resolution", "pe_min_period", "pe_max_period")
+
+
+def check_model_values(m: dict) -> None:
+    """Refuse sizes of a ``model`` mapping that no network can have.
+
+    Raises:
+        ValueError: the message names the field.
+    """
+    for name in _POSITIVE:
+        if name in m and not m[name] > 0:
+            raise ValueError(f"model.{name} must be positive, got {m[name]}")
+    if "encoder_channels" in m and not all(c > 0 for c in m["encoder_channels"]):
+        raise ValueError(f"model.encoder_channels must all be positive, got {list(m['encoder_channels'])}")
+    for name in ("dropout", "attn_dropout"):
+        if name in m and not 0 <= m[name] < 1:
+            raise ValueError(f"model.{name} must be within [0, 1), got {m[name]}")

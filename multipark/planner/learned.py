@@ -13,13 +13,16 @@ import torch
 from multipark.bev.raster import BEVExtentWarning
 from multipark.data.features import bev_config_of, build_features
 from multipark.geometry.se2 import compose
+from multipark.model.load import load_model
 from multipark.plan import Candidate, Path as PlanPath, Plan, Segment
 from multipark.planner.beam import BeamConfig, BeamDecoder, supports_beam
 from multipark.planner.selection import SELECTIONS, CandidateSelector, SelectionConfig
+from multipark.planner.start_check import same_vehicle, start_overlaps, vehicle_text
 from multipark.scenes.model import Scene
 
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent.parent / "assets" / "multipark_default.pt"
 DECODINGS = ("auto", "beam", "rollout")
+MAX_TOP_K = 64  # first-segment branches per gear: more than any model has queries
 
 
 def _to_world(start: np.ndarray, cand: Candidate) -> Candidate:
@@ -65,19 +68,22 @@ class LearnedPlanner:
     def __init__(self, checkpoint: str | Path | None = None, top_k: int = 4, device: str = "cpu",
                  selection: str = "safety", selection_config: SelectionConfig = SelectionConfig(),
                  decoding: str = "auto", beam_config: BeamConfig = BeamConfig()):
-        from multipark.training.checkpoint import load_model
-
+        if top_k > MAX_TOP_K:
+            raise ValueError(f"top_k must be at most {MAX_TOP_K} (the queries of a gear), got {top_k}")
         if selection not in SELECTIONS:
             raise ValueError(f"selection must be one of {SELECTIONS}, got {selection!r}")
         if decoding not in DECODINGS:
             raise ValueError(f"decoding must be one of {DECODINGS}, got {decoding!r}")
         path = Path(checkpoint) if checkpoint is not None else DEFAULT_CHECKPOINT
-        self.model, self.config = load_model(path, device=device)
-        self.name = self.config.model.method
+        loaded = load_model(path, device=device)
+        self.model = loaded.model
+        self.model_config = loaded.config
+        self.vehicle = loaded.vehicle  # the car the network was trained for; other cars are refused
+        self.name = loaded.config.method
         self.checkpoint = path
         self.top_k = top_k
         self.device = torch.device(device)
-        self.bev = bev_config_of(self.config.model)
+        self.bev = bev_config_of(loaded.config)
         self.selection = selection
         self.selection_config = selection_config
         if decoding == "auto":
@@ -95,7 +101,7 @@ class LearnedPlanner:
     def _selector(self, feats: dict[str, torch.Tensor]) -> CandidateSelector:
         """The safety ranking on the OCC raster of one scene's input."""
         occ = feats["bev"][0, 0].cpu().numpy()
-        return CandidateSelector(occ, self.bev, self.config.get_vehicle(), self.selection_config)
+        return CandidateSelector(occ, self.bev, self.vehicle, self.selection_config)
 
     def _order(self, cands: list[Candidate], feats: dict[str, torch.Tensor]) -> list[Candidate]:
         """``cands`` (ego frame) in the order of ``self.selection``."""
@@ -118,22 +124,55 @@ class LearnedPlanner:
         out = self.model.generate(bev, target, top_k=self.top_k)
         return [self._order([c for c in rollout_paths(out, b) if c.path.segments], f) for b, f in enumerate(feats)]
 
-    def plan_batch(self, scenes: list[Scene]) -> list[Plan]:
-        """Plans for ``scenes`` in one batched rollout; ``time_ms`` is the batch time per scene."""
+    def refusal(self, scene: Scene) -> str | None:
+        """Why this planner does not plan ``scene`` at all, or ``None``.
+
+        The scene's vehicle must be the one the network was trained for; the start must be a
+        finite pose whose footprint lies inside the scene's bounds and does not overlap an
+        occupied cell of the OCC raster the network sees (the car's own perception, not the
+        scene's polygons).
+        """
+        if not same_vehicle(scene.vehicle, self.vehicle):
+            return (f"the scene's vehicle ({vehicle_text(scene.vehicle)}) is not the one the checkpoint was trained "
+                    f"for ({vehicle_text(self.vehicle)})")
+        start = np.asarray(scene.start, dtype=float)
+        if start.shape != (3,) or not np.isfinite(start).all():
+            return "the start pose is not a finite [x, y, yaw]"
+        corners = self.vehicle.footprint(start)
+        xmin, ymin, xmax, ymax = np.asarray(scene.bounds, dtype=float)
+        if (corners[:, 0] < xmin).any() or (corners[:, 0] > xmax).any() or \
+                (corners[:, 1] < ymin).any() or (corners[:, 1] > ymax).any():
+            return "the start footprint leaves the scene bounds"
+        return None
+
+    def plan_many(self, scenes: list[Scene]) -> list[Plan]:
+        """Plans for ``scenes`` in one batched decoding; ``time_ms`` is the batch time per scene."""
         t0 = time.perf_counter()
-        feats = [self.features(s) for s in scenes]
-        plans = []
-        for scene, cands in zip(scenes, self.candidates(feats)):
+        plans: list[Plan | None] = [None] * len(scenes)
+        todo, feats = [], []
+        for i, scene in enumerate(scenes):
+            why = self.refusal(scene)
+            if why is None:
+                f = self.features(scene)
+                if start_overlaps(f["bev"][0, 0].cpu().numpy(), self.bev, self.vehicle):
+                    why = "the start footprint overlaps occupied cells of the occupancy raster"
+                else:
+                    todo.append(i)
+                    feats.append(f)
+            if why is not None:
+                plans[i] = Plan(scene_id=scene.id, ok=False, error=why)
+        for i, cands in zip(todo, self.candidates(feats) if feats else []):
+            scene = scenes[i]
             cands = [_to_world(np.asarray(scene.start, dtype=float), c) for c in cands]
             if not cands:
-                plans.append(Plan(scene_id=scene.id, ok=False, error="the model predicted no segment"))
+                plans[i] = Plan(scene_id=scene.id, ok=False, error="the model predicted no segment")
                 continue
-            plans.append(Plan(scene_id=scene.id, ok=True, path=cands[0].path, candidates=cands[1:]))
+            plans[i] = Plan(scene_id=scene.id, ok=True, path=cands[0].path, candidates=cands[1:])
         dt = (time.perf_counter() - t0) * 1000.0 / max(len(scenes), 1)
         for p in plans:
             p.time_ms = dt
-        return plans
+        return [p for p in plans if p is not None]
 
     def plan(self, scene: Scene) -> Plan:
         """One scene (batch 1); ``time_ms`` covers rasterising, the network and path conversion."""
-        return self.plan_batch([scene])[0]
+        return self.plan_many([scene])[0]

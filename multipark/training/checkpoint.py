@@ -1,9 +1,16 @@
-"""Checkpoints: written atomically, holding everything an exact resume needs.
+"""Checkpoints: written atomically, holding everything an exact resume needs, read as data.
 
 A checkpoint is a ``torch.save`` dict with ``model`` (state dict of the bare model),
 ``optimizer``, ``scheduler``, ``step`` (optimizer steps done), ``config``
 (:meth:`TrainConfig.to_dict`), ``rng`` (one entry per rank: torch, CUDA, numpy and python
-generator states) and ``format`` (version of this layout).
+generator states, as tensors and plain values) and ``format`` (version of this layout). Every
+entry is a tensor or a plain value, so the file loads with ``torch.load(weights_only=True)``
+(:mod:`multipark.io.torch_file`) and a crafted file cannot run code. Loading a network for
+inference is :func:`multipark.model.load.load_model`.
+
+Format 2 (this one) stores the numpy generator state as a tensor; format 1 stored numpy
+arrays, which a data-only load refuses, so a format-1 run cannot be resumed (its exported
+weights still load).
 """
 
 from __future__ import annotations
@@ -17,25 +24,34 @@ import torch
 
 from multipark.io.atomic import write_bytes_atomic
 from multipark.io.errors import InputError
-from multipark.model.build import build_model
-from multipark.model.multipark_model import MultiPark
+from multipark.io.torch_file import read_torch_file
 from multipark.training.config import TrainConfig
 
-FORMAT = 1
+FORMAT = 2
 
 
 def rng_state() -> dict:
-    """This process's generator states."""
-    state = {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate()}
+    """This process's generator states, as tensors and plain values (loadable with ``weights_only=True``)."""
+    kind, keys, pos, has_gauss, gauss = np.random.get_state()
+    version, mt, gauss_next = random.getstate()
+    state = {"torch": torch.get_rng_state(),
+             "numpy": {"kind": str(kind), "keys": torch.from_numpy(np.asarray(keys, dtype=np.int64)), "pos": int(pos),
+                       "has_gauss": int(has_gauss), "cached_gaussian": float(gauss)},
+             "python": {"version": int(version), "state": torch.tensor(mt, dtype=torch.int64),
+                        "gauss_next": gauss_next}}
     if torch.cuda.is_available() and torch.cuda.is_initialized():
         state["cuda"] = torch.cuda.get_rng_state_all()
     return state
 
 
 def set_rng_state(state: dict) -> None:
+    """Restore the states :func:`rng_state` returned."""
     torch.set_rng_state(state["torch"])
-    np.random.set_state(state["numpy"])
-    random.setstate(state["python"])
+    n = state["numpy"]
+    np.random.set_state((n["kind"], n["keys"].numpy().astype(np.uint32), n["pos"], n["has_gauss"],
+                         n["cached_gaussian"]))
+    p = state["python"]
+    random.setstate((p["version"], tuple(int(v) for v in p["state"].tolist()), p["gauss_next"]))
     if "cuda" in state and torch.cuda.is_available():
         torch.cuda.set_rng_state_all(state["cuda"])
 
@@ -51,46 +67,16 @@ def save_checkpoint(path: str | Path, model: torch.nn.Module, optimizer, schedul
 
 
 def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> dict:
-    """Read a checkpoint dict.
+    """Read a checkpoint dict (as data: see the module docstring).
 
     Raises:
         FileNotFoundError: no such file; InputError (a ValueError): a folder, or a file that is
-            not a MultiPark checkpoint (not a torch file, or one without model and config).
+            not a MultiPark checkpoint (not a torch file, one holding code, or one without model and config).
     """
     path = Path(path)
-    if path.is_dir():
-        raise InputError("is a directory, expected a checkpoint file", file=str(path))
-    if not path.is_file():
+    if not path.is_dir() and not path.is_file():
         raise FileNotFoundError(f"{path}: no such checkpoint")
-    try:
-        state = torch.load(path, map_location=map_location, weights_only=False)
-    except Exception as e:  # unpickling raises many types (UnpicklingError, RuntimeError, EOFError, ...)
-        raise InputError(f"not a MultiPark checkpoint ({type(e).__name__}: {_short(e)})", file=str(path)) from None
-    if (not isinstance(state, dict) or "model" not in state or not isinstance(state.get("config"), dict)):
+    state = read_torch_file(path, map_location=str(map_location))
+    if "model" not in state or not isinstance(state.get("config"), dict):
         raise InputError("not a MultiPark checkpoint (no model weights and training config)", file=str(path))
     return state
-
-
-def load_model(checkpoint_path: str | Path, device: str | torch.device = "cpu") -> tuple[MultiPark, TrainConfig]:
-    """The trained model (in eval mode, on ``device``) and its training config.
-
-    Raises:
-        FileNotFoundError: no such file; InputError: not a usable MultiPark checkpoint.
-    """
-    state = load_checkpoint(checkpoint_path, map_location=device)
-    try:
-        config = TrainConfig.from_dict(state["config"])
-    except (TypeError, ValueError, ArithmeticError) as e:
-        raise InputError(f"unusable training config: {_short(e)}", file=str(checkpoint_path)) from None
-    model = build_model(config.model)
-    try:
-        model.load_state_dict(state["model"])
-    except (RuntimeError, TypeError, AttributeError) as e:
-        raise InputError(f"the weights do not fit the model of its config: {_short(e)}",
-                         file=str(checkpoint_path)) from None
-    return model.to(device).eval(), config
-
-
-def _short(e: BaseException, limit: int = 160) -> str:
-    text = " ".join(str(e).split())
-    return text if len(text) <= limit else text[: limit - 3] + "..."

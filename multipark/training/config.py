@@ -2,17 +2,18 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
 import yaml
 
 from multipark.io.config_check import check_types, yaml_error_text
-from multipark.model.config import ModelConfig
+from multipark.io.errors import InputError
+from multipark.model.config import ModelConfig, check_model_values
 from multipark.training.data_spec import DataSpec
 from multipark.model.loss_config import LossConfig
 from multipark.training.perception_noise import NoiseConfig
+from multipark.model.load import vehicle_of
 from multipark.vehicle import Vehicle
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
@@ -52,7 +53,7 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         if isinstance(self.model, dict):
-            _check_model_values(self.model)
+            check_model_values(self.model)
             self.model = ModelConfig.from_dict(self.model)
         if isinstance(self.loss, dict):
             self.loss = LossConfig.from_dict(self.loss)
@@ -61,14 +62,7 @@ class TrainConfig:
         if isinstance(self.data, dict):
             self.data = DataSpec.from_dict(self.data)
         self.betas = tuple(float(b) for b in self.betas)
-        unknown = sorted(set(self.vehicle) - set(Vehicle.__dataclass_fields__))
-        if unknown:
-            raise ValueError(f"vehicle: unknown field(s) {', '.join(unknown)}")
-        for k, v in self.vehicle.items():
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ValueError(f"vehicle.{k} must be a number, got {v!r}")
-            if v < 0 or (v == 0 and not k.endswith("overhang")):
-                raise ValueError(f"vehicle.{k} must be {'>= 0' if k.endswith('overhang') else 'positive'}, got {v}")
+        vehicle_of(self.vehicle)  # ValueError: unknown fields or impossible values
         if self.batch_size < 1 or self.stage1_steps < 0 or self.stage2_steps < 0:
             raise ValueError("batch_size must be >= 1 and the stage step counts >= 0")
         if self.stage1_steps + self.stage2_steps == 0:
@@ -130,27 +124,41 @@ class TrainConfig:
 # smallest allowed values of the counting fields (the step counts and batch_size are checked above)
 _AT_LEAST = {"log_every": 1, "ckpt_every": 1, "val_batch_size": 1, "val_top_k": 1, "val_every": 0,
              "val_max_samples": 0, "warmup_steps": 0, "num_threads": 0, "num_workers": 0, "seed": 0}
-_MODEL_POSITIVE = ("bev_height", "bev_width", "in_channels", "d_model", "n_heads", "n_dec_layers", "ffn_dim", "n_lon",
-                   "n_lat", "n_segments", "n_pieces", "bev_resolution", "pe_min_period", "pe_max_period")
-
-
-def _check_model_values(m: dict) -> None:
-    """Refuse sizes of a ``model`` mapping that no network can have (before ModelConfig divides by them)."""
-    for name in _MODEL_POSITIVE:
-        if name in m and not m[name] > 0:
-            raise ValueError(f"model.{name} must be positive, got {m[name]}")
-    if "encoder_channels" in m and not all(c > 0 for c in m["encoder_channels"]):
-        raise ValueError(f"model.encoder_channels must all be positive, got {list(m['encoder_channels'])}")
-    for name in ("dropout", "attn_dropout"):
-        if name in m and not 0 <= m[name] < 1:
-            raise ValueError(f"model.{name} must be within [0, 1), got {m[name]}")
-
-
-def load_config(path: str | Path) -> TrainConfig:
-    """Read a YAML training config; a bare name (``"multipark_cpu"``) refers to ``multipark/configs/``.
+def resolve_config(name: str | Path) -> Path:
+    """A config path; a bare name (``multipark_cpu``) refers to the packaged ``multipark/configs/``.
 
     Raises:
-        FileNotFoundError, ValueError: missing file, malformed YAML or unknown fields (the message names them).
+        InputError: no such file.
+    """
+    p = Path(name)
+    if not p.exists() and not p.suffix and (CONFIG_DIR / f"{p.name}.yaml").exists():
+        return CONFIG_DIR / f"{p.name}.yaml"
+    if not p.exists():
+        raise InputError("no such config file", file=str(name))
+    return p
+
+
+MAX_BASE_DEPTH = 16  # longest chain of ``base:`` configs
+
+
+def merge_mappings(base: dict, over: dict) -> dict:
+    """``base`` with ``over`` laid on it: mappings merge key by key, everything else is replaced."""
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = merge_mappings(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def read_config_mapping(path: str | Path, _seen: tuple[Path, ...] = ()) -> dict:
+    """The mapping of a YAML training config with its ``base:`` chain resolved.
+
+    A config may name another with ``base: NAME`` (a packaged config name, or a path relative to
+    the config's folder) and give only what differs: its mappings are laid over the base's key by
+    key (:func:`merge_mappings`), other values replace the base's.
+
+    Raises:
+        FileNotFoundError, ValueError: missing file, malformed YAML, a ``base`` that is missing or
+            names a config already in the chain (the message names the file).
     """
     p = Path(path)
     if not p.exists() and not p.suffix and (CONFIG_DIR / f"{p.name}.yaml").exists():
@@ -167,6 +175,32 @@ def load_config(path: str | Path) -> TrainConfig:
         raise ValueError(f"{p}: cannot read: {e}") from None
     if not isinstance(data, dict):
         raise ValueError(f"{p}: expected a mapping at the top level")
+    if "base" not in data:
+        return data
+    base = data.pop("base")
+    if not isinstance(base, str) or not base:
+        raise ValueError(f"{p}: base must name a config (a packaged name or a path), got {base!r}")
+    here = p.resolve()
+    if here in _seen or len(_seen) >= MAX_BASE_DEPTH:
+        raise ValueError(f"{p}: base configs form a cycle or a chain deeper than {MAX_BASE_DEPTH}")
+    near = p.parent / base  # a path relative to this config's folder, else a packaged name or a path from here
+    base_path = near if near.exists() else Path(base)
+    try:
+        parent = read_config_mapping(base_path, _seen + (here,))
+    except FileNotFoundError:
+        raise ValueError(f"{p}: base config {base!r} does not exist") from None
+    return merge_mappings(parent, data)
+
+
+def load_config(path: str | Path) -> TrainConfig:
+    """Read a YAML training config (``base:`` chains resolved, :func:`read_config_mapping`); a bare name
+    (``"multipark_cpu"``) refers to ``multipark/configs/``.
+
+    Raises:
+        FileNotFoundError, ValueError: missing file, malformed YAML or unknown fields (the message names them).
+    """
+    p = Path(path)
+    data = read_config_mapping(p)
     try:
         return TrainConfig.from_dict(data)
     except (TypeError, ValueError, ArithmeticError) as e:

@@ -1,0 +1,61 @@
+"""The datasets a training config names: checked against their folders, built when missing, opened."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from multipark.io.errors import InputError
+from multipark.training.config import TrainConfig, resolve_config
+
+
+def data_recipes(config: TrainConfig):
+    """The dataset configs of ``config.data`` (training, validation or ``None``), checked against their
+    directories before anything is built: a directory of another dataset is refused up front.
+
+    Raises:
+        InputError: a recipe that is missing or uses a test seed, a folder of another dataset, or the
+            validation folder naming the training folder.
+    """
+    from multipark.dataset.config import DatasetConfig
+    from multipark.dataset.shards import check_dataset_dir
+    from multipark.dataset.splits import VAL_SEED, check_training_seed
+
+    d = config.data
+    recipe = str(resolve_config(d.train_dataset))
+    train_cfg = DatasetConfig.from_yaml(recipe)
+    try:
+        check_training_seed(train_cfg.seed)
+    except InputError as e:
+        raise e.located(file=recipe) from None
+    check_dataset_dir(d.train_dir, train_cfg)
+    val_cfg = None
+    if d.val_scenes > 0:
+        if Path(d.val_dir).absolute() == Path(d.train_dir).absolute():
+            raise InputError("data.val_dir names the training directory; validation scenes need their own",
+                             file=d.val_dir)
+        val_cfg = DatasetConfig(**{**train_cfg.to_dict(), "scenes": d.val_scenes, "seed": VAL_SEED,
+                                   "shift_starts": False, "along_starts": 0})
+        check_dataset_dir(d.val_dir, val_cfg)
+    return train_cfg, val_cfg
+
+
+def prepare_data(config: TrainConfig):
+    """Build (or complete) the datasets of ``config.data`` and open them: ``(train, val or None)``."""
+    from multipark.data.features import bev_config_of
+    from multipark.dataset.engine import build_dataset
+    from multipark.dataset.torch_dataset import ShardDataset
+
+    d = config.data
+    train_cfg, val_cfg = data_recipes(config)
+    sys.stdout.write(f"training data: {d.train_dir}\n")
+    build_dataset(d.train_dir, train_cfg, workers=d.workers)
+    m = config.model
+    opts = dict(bev=bev_config_of(m), max_segments=m.n_segments, pieces=m.n_pieces, max_points=d.max_points)
+    train = ShardDataset(d.train_dir, kinds=d.kinds, **opts)
+    val = None
+    if val_cfg is not None:
+        sys.stdout.write(f"validation data: {d.val_dir}\n")
+        build_dataset(d.val_dir, val_cfg, workers=d.workers, validation=True)
+        val = ShardDataset(d.val_dir, kinds=("full",), **opts)
+    return train, val

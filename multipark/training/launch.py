@@ -1,0 +1,65 @@
+"""A training run from a config file, as ``multipark train`` starts it: checks, data, both stages, export."""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+from multipark.io.atomic import check_folder_writable, check_writable
+from multipark.io.errors import InputError
+
+
+def train_from_config(config_name: str | Path, out: str | Path, resume: bool = False, extend: bool = False,
+                      export: str | Path | None = None, threads: int | None = None) -> Path:
+    """Train the config ``config_name`` (a file, or a packaged name) into the run folder ``out``.
+
+    Checks everything that can be checked before any work (the config, the folders, a resumable
+    run of the same config), builds the config's datasets when missing, trains both stages and
+    writes the exported weights. Returns the final (or last) checkpoint.
+
+    Args:
+        config_name: YAML path or packaged config name.
+        out: the run folder.
+        resume: continue from ``out/last.pt`` (refused when it was written with another config).
+        extend: with ``resume``, the step counts may differ from the recorded run's.
+        export: also write the trained weights (model and config only) to this file.
+        threads: torch threads per process (speed only; overrides the config's ``num_threads``).
+
+    Raises:
+        InputError: any bad input, with a one-line message naming the file and field.
+    """
+    from multipark.training.config import load_config, resolve_config
+    from multipark.training.datasets import prepare_data
+    from multipark.training.export import export_weights
+    from multipark.training.resume import check_resume
+    from multipark.training.train_loop import train
+
+    path = resolve_config(config_name)
+    try:
+        config = load_config(path)
+    except (FileNotFoundError, ValueError) as e:
+        raise InputError(" ".join(str(e).split())) from None
+    if threads:
+        config.num_threads = threads  # speed only
+    check_folder_writable(out)
+    if export:
+        check_writable(export)
+    if extend and not resume:
+        raise InputError("--extend changes the step counts of a run being resumed; it needs --resume",
+                         field="--extend")
+    if resume:
+        check_resume(config, out, extend=extend)
+    elif (Path(out) / "last.pt").exists():
+        raise InputError("holds a run already; continue it with --resume or use another --out",
+                         file=str(Path(out) / "last.pt"))
+    train_set, val_set = prepare_data(config)
+    sys.stdout.write(f"{len(train_set)} training items, {len(val_set) if val_set else 0} validation items\n")
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if len(train_set) < config.batch_size * world:
+        raise InputError(f"{len(train_set)} training items are fewer than one global batch "
+                         f"(batch_size {config.batch_size} x {world} process(es))", file=config.data.train_dir)
+    final = train(config, train_set, val_set, out, resume=resume)
+    if export:
+        export_weights(final, export)
+    return final
