@@ -14,12 +14,15 @@ def check_writable(path: str | os.PathLike) -> Path:
     """Fail early, before any work, when ``path`` cannot be written.
 
     Raises:
-        InputError: the folder is missing or not writable, or ``path`` is a folder.
+        InputError: the folder is missing or not writable, or ``path`` is a folder or another
+            non-regular file (a device, a pipe).
     """
     path = Path(path)
     parent = path.parent if str(path.parent) else Path(".")
     if path.is_dir():
         raise InputError("is a directory, cannot write a file there", file=str(path))
+    if path.exists() and not path.is_file():  # a device, a pipe: an atomic replace would destroy it
+        raise InputError("is not a regular file, cannot write a file there", file=str(path))
     if not parent.is_dir():
         raise InputError(f"output folder {str(parent)!r} does not exist", file=str(path))
     if not os.access(parent, os.W_OK):

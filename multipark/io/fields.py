@@ -12,6 +12,8 @@ import shapely
 
 from multipark.io.errors import InputError
 
+MAX_COORDINATE = 1.0e5  # [m] (and rad): no parking scene reaches 100 km from its origin
+
 
 def require(obj, key: str, path: str):
     """``obj[key]``, or an error naming ``path.key`` when ``obj`` is no object or lacks it."""
@@ -48,7 +50,8 @@ def as_bool(v, field: str) -> bool:
 
 
 def as_array(v, field: str, shape: tuple[int | None, ...]) -> np.ndarray:
-    """A finite float array of ``shape`` (``None`` = any length) from nested lists."""
+    """A finite float array of ``shape`` (``None`` = any length) from nested lists, every value within
+    ``±MAX_COORDINATE``."""
     def check(x, depth: int, where: str):
         want = shape[depth]
         if not isinstance(x, list):
@@ -58,8 +61,9 @@ def as_array(v, field: str, shape: tuple[int | None, ...]) -> np.ndarray:
         for i, e in enumerate(x):
             if depth + 1 < len(shape):
                 check(e, depth + 1, f"{where}[{i}]")
-            else:
-                as_number(e, f"{where}[{i}]")
+            elif abs(as_number(e, f"{where}[{i}]")) > MAX_COORDINATE:
+                raise InputError(f"{e:g} is beyond ±{MAX_COORDINATE:g}, the largest coordinate a scene or plan may "
+                                 "hold", field=f"{where}[{i}]")
 
     check(v, 0, field)
     arr = np.asarray(v, dtype=float)

@@ -12,6 +12,8 @@ from multipark.vehicle import DEFAULT_VEHICLE, Vehicle
 
 _SCENE_KEYS = {"version", "id", "difficulty", "slot_type", "vehicle", "start", "target", "slots", "obstacles",
                "bounds"}
+MAX_VEHICLE_SIZE = 50.0  # [m] largest vehicle dimension (and turning radius) a scene may give
+MAX_EXTENT = 1000.0  # [m] largest side of a scene's bounds: the expert rasterises them at 0.1 m
 
 
 def scene_from_dict(d) -> Scene:
@@ -40,6 +42,9 @@ def scene_from_dict(d) -> Scene:
                     vals[k] = as_number(vd[k], f"vehicle.{k}", positive=k != "front_overhang" and k != "rear_overhang")
                     if vals[k] < 0:
                         raise InputError("must not be negative", field=f"vehicle.{k}")
+                    if vals[k] > MAX_VEHICLE_SIZE:
+                        raise InputError(f"{vals[k]:g} m is no car's size (at most {MAX_VEHICLE_SIZE:g} m)",
+                                         field=f"vehicle.{k}")
             vehicle, given = Vehicle(**vals), True
         start = as_pose(require(d, "start", ""), "start")
         t = require(d, "target", "")
@@ -57,6 +62,9 @@ def scene_from_dict(d) -> Scene:
         bounds = as_array(require(d, "bounds", ""), "bounds", (4,))
         if not (bounds[0] < bounds[2] and bounds[1] < bounds[3]):
             raise InputError("expected [xmin, ymin, xmax, ymax] with xmin < xmax and ymin < ymax", field="bounds")
+        if max(bounds[2] - bounds[0], bounds[3] - bounds[1]) > MAX_EXTENT:
+            raise InputError(f"the scene spans more than {MAX_EXTENT:g} m, more than a garage (its rasters would not "
+                             "fit in memory)", field="bounds")
         extra = {k: v for k, v in d.items() if k not in _SCENE_KEYS}
         return Scene(id=sid, difficulty=difficulty, slot_type=slot_type, start=start, target=target, slots=slots,
                      obstacles=obstacles, bounds=bounds, vehicle=vehicle, vehicle_given=given, extra=extra)

@@ -14,7 +14,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Polygon as MplPolygon
 
-from multipark.io.atomic import check_writable
+from multipark.io.atomic import check_writable, write_bytes_atomic
 from multipark.plan import Path, Plan
 from multipark.scenes.model import Scene
 
@@ -84,7 +84,7 @@ def draw_scene(ax, scene: Scene, plan: Plan | None = None, *, title: str | None 
 
 
 def save_scene_png(path: str | os.PathLike, scene: Scene, plan: Plan | None = None, *, dpi: int = 130) -> None:
-    """Write one scene (and plan) as a PNG (written to a temporary file, then renamed)."""
+    """Write one scene (and plan) as a PNG (atomically)."""
     path = check_writable(path)
     x0, y0, x1, y1 = scene.bounds
     w = 7.0
@@ -119,14 +119,10 @@ def _figure(width: float, height: float) -> Figure:
 
 
 def _save(fig: Figure, path, dpi: int) -> None:
-    import tempfile
+    """Render in memory, then write atomically (a full disk is an InputError naming the file, nothing half-written)."""
+    import io
 
     fig.tight_layout()
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".png", dir=path.parent)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=dpi)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=dpi, format="png")
+    write_bytes_atomic(path, buf.getvalue())
