@@ -6,7 +6,6 @@ import sys
 
 from multipark.cli.args import nonneg_int
 from multipark.io.atomic import check_writable
-from multipark.io.errors import InputError
 
 
 def add_parser(sub) -> None:
@@ -23,29 +22,13 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    from multipark.io.plan_io import read_plans
-    from multipark.io.scene_io import read_scenes
+    from multipark.io.plan_io import plan_for, read_plans
+    from multipark.io.scene_io import pick_scene, read_scenes
     from multipark.viz.scene_plot import save_scene_png
 
     check_writable(args.out)
-    scenes = read_scenes(args.scenes, require_scenes=True)
-    if args.scene_id is not None:
-        match = [s for s in scenes if s.id == args.scene_id]
-        if not match:
-            raise InputError("no scene with this id", file=args.scenes, scene=args.scene_id, field="id")
-        scene = match[0]
-    else:
-        if args.index >= len(scenes):
-            raise InputError(f"--index {args.index} is out of range, the file holds {len(scenes)} scenes",
-                             file=args.scenes)
-        scene = scenes[args.index]
-    plan = None
-    if args.plans:
-        plans = {p.scene_id: p for p in read_plans(args.plans).plans}
-        plan = plans.get(scene.id)
-        if plan is None:
-            raise InputError("the plan file has no plan for this scene", file=args.plans, scene=scene.id,
-                             field="scene_id")
+    scene = pick_scene(read_scenes(args.scenes, require_scenes=True), args.scenes, args.index, args.scene_id)
+    plan = plan_for(read_plans(args.plans), scene.id, args.plans) if args.plans else None
     save_scene_png(args.out, scene, plan)
     sys.stdout.write(f"wrote {args.out} ({scene.id})\n")
     return 0

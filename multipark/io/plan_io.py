@@ -93,3 +93,15 @@ def read_plans(path: str | os.PathLike) -> PlanFile:
 def write_plans(path: str | os.PathLike, plan_file: PlanFile) -> None:
     """Write a plan file atomically."""
     write_json_atomic(path, plan_file.to_dict())
+
+
+def plan_for(plan_file: PlanFile, scene_id: str, file: str) -> Plan:
+    """The plan of ``plan_file`` for the scene ``scene_id``.
+
+    Raises:
+        InputError: the file has no plan for it.
+    """
+    for p in plan_file.plans:
+        if p.scene_id == scene_id:
+            return p
+    raise InputError("the plan file has no plan for this scene", file=file, scene=scene_id, field="scene_id")

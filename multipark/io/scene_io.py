@@ -118,3 +118,19 @@ def write_scenes(path: str | os.PathLike, scenes: list[Scene], extra: dict | Non
     """Write a scene file atomically."""
     obj = {"version": 1, **(extra or {}), "scenes": [s.to_dict() for s in scenes]}
     write_json_atomic(path, obj)
+
+
+def pick_scene(scenes: list[Scene], file: str, index: int = 0, scene_id: str | None = None) -> Scene:
+    """The scene of a file with id ``scene_id`` if given, else the one at ``index``.
+
+    Raises:
+        InputError: no such id, or the index is out of range (naming the file).
+    """
+    if scene_id is not None:
+        for s in scenes:
+            if s.id == scene_id:
+                return s
+        raise InputError("no scene with this id", file=file, scene=scene_id, field="id")
+    if not 0 <= index < len(scenes):
+        raise InputError(f"--index {index} is out of range, the file holds {len(scenes)} scenes", file=file)
+    return scenes[index]
