@@ -11,7 +11,7 @@ informative value, and a narrow passage that the raster closes is only penalised
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 import shapely

@@ -28,7 +28,7 @@ class Primitives:
 
     @classmethod
     def build(cls, direction: int, kappa: float, levels: int, step: float, spacing: float, min_step: float,
-              min_clearance: float) -> "Primitives":
+              min_clearance: float) -> Primitives:
         """
         Args:
             direction: +1 (forward in time) or -1 (backward).

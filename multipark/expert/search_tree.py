@@ -9,7 +9,7 @@ tree's path to a node is a drivable path in the right order (:meth:`SearchTree.p
 from __future__ import annotations
 
 import heapq
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 

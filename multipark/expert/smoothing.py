@@ -17,6 +17,7 @@ and the collision checker finds it free; otherwise the raw segment is kept.
 from __future__ import annotations
 
 from dataclasses import dataclass
+
 import numpy as np
 import osqp
 from scipy import sparse
