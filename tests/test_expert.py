@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import pathlib
 import pickle
 import time
 
@@ -25,7 +26,7 @@ from multipark.scenes.model import Obstacle, Scene, Slot, Target
 from multipark.vehicle import DEFAULT_VEHICLE
 from tests.helpers import box, simple_scene
 
-DLP = "/work/shared/data/dlp_dev.json"
+DLP = pathlib.Path(__file__).resolve().parents[2] / "shared" / "data" / "dlp_dev.json"  # beside the repository
 
 
 def parallel_scene() -> Scene:
@@ -77,7 +78,7 @@ def test_lattice_sees_headings():
 def test_hybrid_astar_parks_in_the_simple_slot():
     scene = simple_scene()
     search = HybridAStar(scene, _checker(scene))
-    res = search.search(scene.start, scene.target.pose, BALANCED, time.perf_counter() + 5.0)
+    res = search.search(scene.start, scene.target.pose, BALANCED)
     assert res.ok, res.reason
     end = end_pose(scene.start, res.pieces)
     assert np.hypot(*(end[:2] - scene.target.pose[:2])) < 1e-6
@@ -90,22 +91,34 @@ def test_hybrid_astar_parks_in_the_simple_slot():
 def test_hybrid_astar_first_gear(gear):
     scene = simple_scene()
     search = HybridAStar(scene, _checker(scene))
-    res = search.search(scene.start, scene.target.pose, BALANCED, time.perf_counter() + 5.0, first_gear=gear)
+    res = search.search(scene.start, scene.target.pose, BALANCED, first_gear=gear)
     assert res.ok, res.reason
     assert np.sign(res.pieces[0][0]) == gear
     end = end_pose(scene.start, res.pieces)
     assert np.hypot(*(end[:2] - scene.target.pose[:2])) < 1e-6
 
 
-def test_hybrid_astar_reports_no_path_and_time_out():
+def test_hybrid_astar_reports_no_path_budget_and_time_out():
     scene = simple_scene()
     # wall off the slot entrance: the slot cannot be reached
     scene.obstacles.append(Obstacle("wall", box(0.0, 0.3, 2.6, 0.2)))
     search = HybridAStar(scene, _checker(scene), SearchConfig(max_expansions=3000))
-    res = search.search(scene.start, scene.target.pose, BALANCED, time.perf_counter() + 0.3)
-    assert not res.ok and res.reason in ("no path", "time-out", "expansion limit")
-    res = search.search(scene.start, scene.target.pose, BALANCED, time.perf_counter() - 1.0)
+    res = search.search(scene.start, scene.target.pose, BALANCED, 300)
+    assert not res.ok and res.reason in ("no path", "expansion limit") and res.expansions <= 300
+    res = search.search(scene.start, scene.target.pose, BALANCED, 10 ** 9)  # capped by max_expansions
+    assert not res.ok and res.reason in ("no path", "expansion limit") and res.expansions <= 3000
+    res = search.search(scene.start, scene.target.pose, BALANCED, deadline=time.perf_counter() - 1.0)
     assert not res.ok and res.reason == "time-out"
+
+
+def test_hybrid_astar_is_deterministic_and_a_far_deadline_changes_nothing():
+    scene = simple_scene()
+    search = HybridAStar(scene, _checker(scene))
+    a = search.search(scene.start, scene.target.pose, BALANCED, 2000)
+    b = HybridAStar(scene, _checker(scene)).search(scene.start, scene.target.pose, BALANCED, 2000,
+                                                   deadline=time.perf_counter() + 60.0)
+    assert a.ok and b.ok
+    assert a.pieces == b.pieces and a.expansions == b.expansions and a.cost == b.cost
 
 
 # ---------------------------------------------------------------------- smoothing
@@ -212,13 +225,60 @@ def test_planner_refuses_poses_in_collision(what):
     assert what in plan.error and "collides" in plan.error
 
 
-def test_planner_gives_up_within_its_budget():
+def _walled_off() -> Scene:
     scene = simple_scene()
     scene.obstacles.append(Obstacle("wall", box(0.0, 0.3, 2.6, 0.2)))  # slot walled off
-    t = time.perf_counter()
-    plan = ExpertPlanner(time_limit=0.5).plan(scene)
-    assert time.perf_counter() - t < 1.0
+    return scene
+
+
+def test_planner_gives_up_within_its_budget():
+    plan = ExpertPlanner(max_expansions=400).plan(_walled_off())
     assert not plan.ok and plan.error
+    info = plan.extra["expert"]
+    assert info["budget"] == 400 and info["expansions"] <= info["used"] <= 400 + 3 and not info["time_capped"]
+    assert "no path" in plan.error and "time limit" not in plan.error
+
+
+def test_planner_time_cap_fires_and_says_so():
+    t = time.perf_counter()
+    plan = ExpertPlanner(time_limit=0.3, max_expansions=10 ** 6).plan(_walled_off())
+    assert time.perf_counter() - t < 1.5
+    assert not plan.ok and plan.error.startswith("time limit of 0.3 s reached")
+    assert plan.extra["expert"]["time_capped"]
+
+
+def _plan_record(plan) -> dict:
+    """Everything of a plan but its timings."""
+    d = plan.to_dict()
+    d.pop("time_ms")
+    info = dict(d["expert"])
+    info["log"] = [{k: v for k, v in e.items() if k != "time_s"} for e in info["log"]]
+    d["expert"] = info
+    return d
+
+
+@pytest.mark.parametrize("make", [simple_scene, parallel_scene])
+def test_planning_twice_gives_the_same_plan(make):
+    a = ExpertPlanner().plan(make())
+    b = ExpertPlanner().plan(make())  # a fresh planner, the same scene
+    assert a.ok and b.ok
+    paths_a = [a.path] + [c.path for c in a.candidates]
+    paths_b = [b.path] + [c.path for c in b.candidates]
+    assert len(paths_a) == len(paths_b)
+    for pa, pb in zip(paths_a, paths_b):
+        assert len(pa.segments) == len(pb.segments)
+        for sa, sb in zip(pa.segments, pb.segments):
+            assert sa.gear == sb.gear
+            assert np.array_equal(sa.poses, sb.poses)  # bit for bit
+    assert _plan_record(a) == _plan_record(b)
+
+
+def test_planner_budget_and_old_keywords():
+    assert ExpertPlanner(time_limit=2.0).config.time_limit == 2.0
+    assert ExpertPlanner(max_expansions=123).config.max_expansions == 123
+    for bad in (0, -5, 2.5, True):
+        with pytest.raises(ValueError):
+            ExpertPlanner(max_expansions=bad)
 
 
 def test_plan_scene_is_picklable_and_matches_the_planner():
@@ -244,7 +304,8 @@ def test_refiner_rejects_a_colliding_path():
 
 
 def test_generated_scenes():
-    gen = pytest.importorskip("multipark.scenes.generator")
+    from multipark.scenes import generator as gen
+
     planner = ExpertPlanner(time_limit=5.0)
     for slot_type in ("perpendicular", "parallel"):
         scene = gen.generate_scenes("normal", slot_type, 1, 7)[0]
@@ -254,8 +315,11 @@ def test_generated_scenes():
         assert cover_rate(scene, plan.path.final_pose()) > 0.9
 
 
-@pytest.mark.skipif(not os.path.exists(DLP), reason="DLP scenes not present")
 def test_dlp_scene():
+    if not DLP.exists():
+        if os.environ.get("CI"):
+            pytest.fail(f"the DLP scenes are missing: {DLP} (CI must provide them)")
+        pytest.skip(f"DLP scenes not present ({DLP})")
     from multipark.io import read_scenes
     scene = read_scenes(DLP)[0]
     plan = ExpertPlanner(time_limit=5.0).plan(scene)

@@ -88,7 +88,7 @@ def test_exit_chain_drives_into_the_goal():
 def test_search_parks_from_an_exit_and_the_plan_is_repeatable():
     scene = tight_parallel_scene()
     search = HybridAStar(scene, _checker(scene))
-    res = search.search(scene.start, scene.target.pose, BALANCED, time.perf_counter() + 5.0)
+    res = search.search(scene.start, scene.target.pose, BALANCED)
     assert res.ok and res.from_exit, res.reason
     assert res.expansions == 0  # a shot from the exit, before any expansion
     assert res.pieces[0][0] > 0  # approach forward ...

@@ -91,8 +91,8 @@ def test_search_turns_round_then_parks():
 
     scene = away_scene()
     # turn_after 0: straight to the K-turns (by default the plain search has a short go first)
-    search = HybridAStar(scene, _checker(scene), dataclasses.replace(SearchConfig(), turn_after=0.0))
-    res = search.search(scene.start, scene.target.pose, BALANCED, time.perf_counter() + 5.0)
+    search = HybridAStar(scene, _checker(scene), dataclasses.replace(SearchConfig(), turn_after=0))
+    res = search.search(scene.start, scene.target.pose, BALANCED)
     assert res.ok and res.from_turn
     assert np.allclose(end_pose(scene.start, res.pieces)[:2], scene.target.pose[:2], atol=1e-6)
     assert not ExactCollisionChecker(scene).collides(sample_poses(scene.start, res.pieces, 0.05)).any()
@@ -104,7 +104,7 @@ def test_search_without_turns_is_the_plain_search():
     scene = away_scene()
     search = HybridAStar(scene, _checker(scene), dataclasses.replace(SearchConfig(), turns=None))
     assert search.turns(scene.start, scene.target.pose) == []
-    res = search.search(scene.start, scene.target.pose, BALANCED, time.perf_counter() + 0.5)
+    res = search.search(scene.start, scene.target.pose, BALANCED, 500)
     assert not res.from_turn
 
 

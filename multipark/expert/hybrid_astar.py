@@ -32,6 +32,13 @@ search does not find a path, the search plans, briefly, from the ends of the sta
 K-turns (:mod:`~multipark.expert.turnarounds`), and the search proper, where none of those
 plans succeeds, has the K-turns in its start tree.
 
+A search's budget is counted in node expansions (both trees together), so that a search gives
+the same result on any machine, however busy; a connection attempt (the Reeds–Shepp shots from
+one node, which take about twice as long as an expansion) is charged ``shot_cost`` expansions,
+so that the budget tracks the work where shots dominate it (tight parallel slots, K-turns). A
+wall-clock deadline is only a safety cap: a search stops with ``reason == "time-out"`` when it
+passes, and otherwise the deadline changes nothing.
+
 Costs come from a :class:`~multipark.expert.costs.CostProfile`; the heuristic is
 :class:`~multipark.expert.heuristic.Heuristic` (Reeds–Shepp cost, grid distance, and the
 coarse :class:`~multipark.expert.lattice.LatticeDistance`); each tree shoots every few
@@ -43,6 +50,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from dataclasses import dataclass, field
+
 import numpy as np
 
 from multipark.expert.clearance import ClearanceQuery
@@ -90,7 +98,8 @@ class SearchConfig:
     start_tree_share: float = 0.5  # start-tree expansions per backward expansion after that
     use_lattice: bool = True  # add the lattice distance to the heuristic ...
     start_tree_lattice: bool = True  # ... of the start tree too
-    max_expansions: int = 200_000  # hard cap (both trees) besides the time budget
+    max_expansions: int = 200_000  # budget of one search at most, whatever it is given (see shot_cost)
+    shot_cost: int = 2  # a connection attempt (the shots from one node) uses this much budget, an expansion 1
     exit_slot_types: tuple[str, ...] = ("parallel",)  # slot types whose goal tree starts with the slot's exits ...
     exit_max_slack: float = 1.2  # ... where the slot is shorter than the vehicle by less than this [m]
     exits: ExitConfig = ExitConfig()  # how those exit manoeuvres are driven
@@ -102,9 +111,9 @@ class SearchConfig:
     turns: TurnConfig | None = TurnConfig()  # K-turns seeding the start tree where the start faces away (None: off)
     turn_node_spacing: float = 0.5  # nodes along a K-turn's last move [m]
     turn_shots: int = 24  # shots from K-turn nodes to the goal tree's nodes out of the slot, cheapest first
-    turn_after: float = 0.3  # where there are K-turns, the plain search runs this long first [s] ...
+    turn_after: int = 300  # where there are K-turns, the plain search has this many expansions first ...
     turn_tries: int = 6  # ... then the K-turns' ends are planned from, before the search proper ...
-    turn_time: float = 0.3  # ... each for at most this long [s] (from a good end the search is quick)
+    turn_expansions: int = 300  # ... each with at most this many (from a good end the search is quick)
 
 
 @dataclass
@@ -114,11 +123,21 @@ class SearchResult:
     ok: bool
     pieces: list[Piece] = field(default_factory=list)  # start → goal, in driving order
     cost: float = float("inf")  # under the search's profile
-    expansions: int = 0
-    time_s: float = 0.0
-    reason: str = ""  # why not ok: "time-out", "no path", "expansion limit"
+    expansions: int = 0  # nodes expanded
+    shots: int = 0  # connection attempts (Reeds–Shepp shots from one node)
+    used: int = 0  # budget used: expansions + shot_cost * shots
+    time_s: float = 0.0  # wall time (informative: nothing depends on it)
+    reason: str = ""  # why not ok: "no path", "expansion limit" (the budget is spent), "time-out" (the safety cap)
     from_exit: bool = False  # found by a shot from a slot exit before the search proper
     from_turn: bool = False  # found from the end of a K-turn of the start (a start facing away)
+
+
+def _add_spent(res: SearchResult, other: SearchResult) -> SearchResult:
+    """``res`` with the expansions, shots and budget of ``other`` added."""
+    res.expansions += other.expansions
+    res.shots += other.shots
+    res.used += other.used
+    return res
 
 
 class HybridAStar:
@@ -153,6 +172,7 @@ class HybridAStar:
         self._lattices: dict[tuple, LatticeDistance] = {}
         self._exits: dict[tuple, list[ExitManoeuvre]] = {}
         self._turns: dict[tuple, list[TurnManoeuvre]] = {}
+        self._shots = 0  # connection attempts so far, all searches
 
     # ------------------------------------------------------------------ shared pieces
     def grid_to(self, point) -> GridDistance:
@@ -260,61 +280,74 @@ class HybridAStar:
                           self._cells, self.config.tight_clearance, root_gear=root_gear)
 
     # ------------------------------------------------------------------ search
-    def search(self, start, goal, profile: CostProfile, deadline: float,
-               first_gear: int | None = None) -> SearchResult:
-        """Find a path from ``start`` to ``goal``.
+    def search(self, start, goal, profile: CostProfile, budget: int | None = None,
+               first_gear: int | None = None, deadline: float | None = None) -> SearchResult:
+        """Find a path from ``start`` to ``goal`` within ``budget`` expansions.
 
         Where the start faces away from the goal heading and K-turns exist (:meth:`turns`),
-        and the search proper does not find a path within ``turn_after`` (a roomy aisle, where a
-        car turns round by itself), the search plans from the end of each K-turn in turn
-        (cheapest first, counting the Reeds–Shepp length on to the goal), each try for at most
-        ``turn_time``: the car turns round, then parks as from an ordinary start. When none of them finds a path, the search
-        proper runs from the start for the rest of the time, its start tree seeded with the
-        K-turns.
+        and the search proper does not find a path within ``turn_after`` expansions (a roomy
+        aisle, where a car turns round by itself), the search plans from the end of each K-turn
+        in turn (cheapest first, counting the Reeds–Shepp length on to the goal), each try with
+        at most ``turn_expansions``: the car turns round, then parks as from an ordinary start.
+        When none of them finds a path, the search proper runs from the start with the rest of
+        the budget, its start tree seeded with the K-turns.
 
         Args:
             start, goal: ``(3,)`` poses (the caller checks that both are free).
             profile: the cost weights.
-            deadline: ``time.perf_counter()`` value at which to give up.
+            budget: node expansions allowed, all trees and tries together (at most
+                ``max_expansions``; ``None``: ``max_expansions``).
             first_gear: when given, the path leaves the start in this gear (+1 forward,
                 -1 backward): the forward-first and backward-first solutions of one scene.
+            deadline: optional safety cap, a ``time.perf_counter()`` value; a search still
+                running then stops with ``reason == "time-out"``.
 
         Returns:
             The result; ``pieces`` drive from ``start`` to ``goal`` (up to round-off).
         """
         t0 = time.perf_counter()
         cfg = self.config
+        budget = cfg.max_expansions if budget is None else min(int(budget), cfg.max_expansions)
+        res = self._search_turning(start, goal, profile, budget, first_gear, deadline)
+        res.time_s = time.perf_counter() - t0
+        return res
+
+    def _search_turning(self, start, goal, profile: CostProfile, budget: int, first_gear: int | None,
+                        deadline: float | None) -> SearchResult:
+        """:meth:`search`: the plain search, the plans from the K-turns' ends, the search proper."""
+        cfg = self.config
         start = np.asarray(start, dtype=float)
         turns = [(m, end_pose(start, m.pieces)) for m in self._turns_leaving(start, goal, first_gear)]
         # the K-turns by their cost plus the Reeds-Shepp length on to the goal, cheapest first
         turns.sort(key=lambda t: profile.pieces_cost(t[0].pieces, self.kappa) +
                    float(rs_length(t[1], np.asarray(goal, dtype=float), self.radius)))
-        expansions = 0
+        spent = SearchResult(False)  # the tries before the search proper
         if turns:  # where the aisle is roomy the plain search turns round by itself, and quickly
-            res = self._search(start, goal, profile, min(deadline, t0 + cfg.turn_after), first_gear)
-            if res.ok:
+            res = self._search(start, goal, profile, min(budget, cfg.turn_after), first_gear, deadline)
+            if res.ok or res.reason == "time-out":
                 return res
-            expansions = res.expansions
+            spent = res
         for m, end in turns[: cfg.turn_tries]:
-            now = time.perf_counter()
-            if now >= deadline:
+            if spent.used >= budget:
                 break
             end[2] = wrap_angle(end[2])
-            sub = self._search(end, goal, profile, min(deadline, now + cfg.turn_time), None)
-            expansions += sub.expansions
+            sub = self._search(end, goal, profile, min(budget - spent.used, cfg.turn_expansions), None, deadline)
             if sub.ok:
-                pieces = merge_pieces(list(m.pieces) + sub.pieces)
-                return SearchResult(True, pieces, profile.pieces_cost(pieces, self.kappa), expansions,
-                                    time.perf_counter() - t0, from_turn=True)
-        res = self._search(start, goal, profile, deadline, first_gear)
-        res.expansions += expansions
-        res.time_s = time.perf_counter() - t0
-        return res
+                sub.pieces = merge_pieces(list(m.pieces) + sub.pieces)
+                sub.cost = profile.pieces_cost(sub.pieces, self.kappa)
+                sub.from_turn = True
+                return _add_spent(sub, spent)
+            _add_spent(spent, sub)
+            if sub.reason == "time-out":
+                spent.reason = "time-out"
+                return spent
+        res = self._search(start, goal, profile, budget - spent.used, first_gear, deadline)
+        return _add_spent(res, spent)
 
-    def _search(self, start, goal, profile: CostProfile, deadline: float,
-                first_gear: int | None) -> SearchResult:
+    def _search(self, start, goal, profile: CostProfile, budget: int, first_gear: int | None,
+                deadline: float | None) -> SearchResult:
         """The search proper (:meth:`search`, without the plans from the K-turns' ends)."""
-        t0 = time.perf_counter()
+        t0, shots = time.perf_counter(), self._shots
         cfg = self.config
         start = np.asarray(start, dtype=float)
         goal = np.asarray(goal, dtype=float)
@@ -327,9 +360,13 @@ class HybridAStar:
         if exits:
             after = min(after, cfg.exit_start_tree_after)
 
+        def used() -> int:
+            return back.expansions + (fwd.expansions if fwd is not None else 0) + cfg.shot_cost * (self._shots - shots)
+
         def done(ok: bool, reason: str = "", pieces: list[Piece] | None = None, cost: float = np.inf):
             n = back.expansions + (fwd.expansions if fwd is not None else 0)
-            return SearchResult(ok, merge_pieces(pieces or []), cost, n, time.perf_counter() - t0, reason)
+            return SearchResult(ok, merge_pieces(pieces or []), cost, n, self._shots - shots, used(),
+                                time.perf_counter() - t0, reason)
 
         found, exit_nodes = self._seed_exits(back, goal, start, profile, first_gear)
         if found is not None:
@@ -338,10 +375,10 @@ class HybridAStar:
             return res
 
         while True:
-            if time.perf_counter() > deadline:
-                return done(False, "time-out")
-            if back.expansions + (fwd.expansions if fwd else 0) >= cfg.max_expansions:
+            if used() >= budget:
                 return done(False, "expansion limit")
+            if deadline is not None and time.perf_counter() > deadline:
+                return done(False, "time-out")
             if fwd is None and (back.expansions >= after or back.exhausted):
                 fwd = self._tree(start, goal, 1, profile, root_gear=first_gear)
                 found = self._seed_turns(fwd, back, start, goal, exit_nodes, profile, first_gear)
@@ -380,6 +417,7 @@ class HybridAStar:
             ``(pieces from start to goal, cost)`` for the first word that is free, or ``None``.
         """
         cfg = self.config
+        self._shots += 1
         pose = tree.poses[i]
         if targets is None:
             targets = [] if other is None else other.nearest(pose, self.radius, cfg.connect_candidates)
