@@ -1,20 +1,21 @@
-"""The dataset engine: shards, resume, refusal of a foreign directory, the torch Dataset."""
+"""The dataset engine: shards, resume, reproducibility, invalid shards, config bounds, the torch Dataset."""
 
+import gzip
 import json
 
 import numpy as np
 import pytest
 import torch
 
-from multipark.dataset.config import DatasetConfig
+from multipark.dataset.config import LIMITS, DatasetConfig
 from multipark.dataset.engine import build_dataset, dataset_scene
-from multipark.dataset.shards import read_shard, shard_path
-from multipark.dataset.stats import dataset_stats
+from multipark.dataset.shards import read_dataset_shard, read_shard, shard_bytes, shard_path, timing_path
+from multipark.dataset.stats import dataset_stats, summarize
 from multipark.dataset.torch_dataset import ShardDataset
 from multipark.io.errors import InputError
 
 CFG = DatasetConfig(scenes=4, seed=3, shard_size=2, difficulty_mix={"normal": 1.0}, type_mix={"perpendicular": 1.0},
-                    expert_time_limit=3.0, along_starts=1)
+                    along_starts=1)
 
 
 @pytest.fixture(scope="module")
@@ -35,17 +36,97 @@ def test_build_writes_shards_and_stats(built):
     assert [sc["id"] for sc in shard["scenes"]] == [dataset_scene(CFG, i).id for i in range(2)]
 
 
+def test_shards_hold_no_timings(built):
+    root, _ = built
+    for k in range(2):
+        shard = read_shard(root, k)
+        assert "expert_seconds" not in shard["stats"] and shard["stats"]["time_capped"] == []
+        timing = json.loads(timing_path(root, k).read_text())
+        assert timing["shard"] == k and len(timing["scene_seconds"]) == 2 and timing["expert_seconds"] > 0
+    assert dataset_stats(root)["expert_seconds"] > 0 and dataset_stats(root)["time_capped"] == 0
+
+
 def test_resume_regenerates_only_missing_shards(built):
     root, _ = built
     before = shard_path(root, 1).read_bytes()
     kept = shard_path(root, 0).stat().st_mtime_ns
     shard_path(root, 1).unlink()
     summary = build_dataset(root, CFG, workers=1, progress=False)
-    assert summary == {**summary, "shards_written": 1, "shards_present": 1}
+    assert summary == {**summary, "shards_written": 1, "shards_present": 1, "shards_replaced": 0}
     assert shard_path(root, 0).stat().st_mtime_ns == kept
-    a, b = json.loads(__import__("gzip").decompress(before)), read_shard(root, 1)
-    assert a["scenes"] == b["scenes"]  # the same scenes; the expert's time budgets may vary its solutions
-    assert b["stats"]["solved"] >= 1 and b["samples"]
+    assert shard_path(root, 1).read_bytes() == before  # the same config, the same shard, byte for byte
+
+
+def test_the_same_config_gives_byte_identical_shards(tmp_path):
+    cfg = DatasetConfig(scenes=3, seed=11, shard_size=2, difficulty_mix={"complex": 1.0},
+                        type_mix={"parallel": 1.0, "angled": 1.0}, along_starts=2)
+    build_dataset(tmp_path / "a", cfg, workers=1, progress=False)
+    build_dataset(tmp_path / "b", cfg, workers=2, progress=False)  # other processes, results out of order
+    for k in range(cfg.num_shards):
+        a, b = shard_path(tmp_path / "a", k).read_bytes(), shard_path(tmp_path / "b", k).read_bytes()
+        assert a == b, f"shard {k} differs"
+    assert (tmp_path / "a" / "dataset.json").read_bytes() == (tmp_path / "b" / "dataset.json").read_bytes()
+    assert dataset_stats(tmp_path / "a")["solved"] >= 1
+
+
+def _write_raw(path, obj) -> None:
+    path.write_bytes(gzip.compress(json.dumps(obj).encode()))
+
+
+def test_invalid_shards_are_reported_and_regenerated(built, tmp_path, capsys):
+    root, _ = built
+    good = [shard_path(root, k).read_bytes() for k in range(2)]
+    shard0 = read_shard(root, 0)
+    cases = [
+        (lambda p: _write_raw(p, {"version": 1}), "field 'shard'"),  # a valid gzip of almost nothing
+        (lambda p: p.write_bytes(shard_bytes(shard0)), "holds shard 0, expected 1"),  # another index
+        (lambda p: p.write_bytes(shard_bytes({**read_shard(root, 1), "digest": "0123456789abcdef"})),
+         "another dataset's config"),
+        (lambda p: p.write_bytes(shard_bytes({k: v for k, v in read_shard(root, 1).items() if k != "stats"})),
+         "field 'stats'"),
+        (lambda p: p.write_bytes(shard_bytes({**read_shard(root, 1), "scenes": read_shard(root, 1)["scenes"][:1]})),
+         "holds 1 scenes, expected 2"),
+        (lambda p: p.write_bytes(b"not a gzip file"), "damaged shard"),
+    ]
+    for damage, reason in cases:
+        damage(shard_path(root, 1))
+        with pytest.raises(InputError, match=reason):
+            read_dataset_shard(root, 1)
+        stats = dataset_stats(root)  # no traceback: the shard is left out and named
+        assert stats["shards"] == 1 and len(stats["bad_shards"]) == 1 and reason.split("'")[0] in stats["bad_shards"][0]
+        assert "invalid shard" in summarize(root) and "shard-00001.json.gz" in summarize(root)
+        with pytest.raises(InputError, match=reason):
+            ShardDataset(root)
+        lines = []
+        summary = build_dataset(root, CFG, workers=1, progress=False, report=lines.append)
+        assert summary["shards_written"] == 1 and summary["shards_replaced"] == 1
+        assert len(lines) == 1 and "\n" not in lines[0] and "shard-00001.json.gz" in lines[0] and "regenerating" in lines[0]
+        assert [shard_path(root, k).read_bytes() for k in range(2)] == good  # regenerated, the same bytes
+    _write_raw(shard_path(root, 1), {"version": 1})
+    build_dataset(root, CFG, workers=1, progress=False)  # the default report: one line on stderr
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "shard-00001.json.gz" in err[0]
+    assert shard_path(root, 1).read_bytes() == good[1]
+
+
+@pytest.mark.parametrize("field, value", [("pieces", 10 ** 9), ("scenes", 10 ** 21), ("shard_size", 10 ** 6),
+                                          ("expert_max_expansions", 10 ** 12), ("along_starts", 10 ** 6),
+                                          ("max_segments", 1000), ("expert_time_limit", 1e9), ("seed", 2 ** 40)])
+def test_config_bounds(tmp_path, field, value):
+    path = tmp_path / "d.yaml"
+    path.write_text(f"dataset:\n  {field}: {value}\n")
+    with pytest.raises(InputError) as e:
+        DatasetConfig.from_yaml(str(path))
+    line = str(e.value)
+    assert "\n" not in line and str(path) in line and f"field '{field}'" in line and "at most" in line
+    limit = LIMITS[field][0]
+    assert DatasetConfig(**{field: limit}).to_dict()[field] == limit  # the bound itself is allowed
+
+
+def test_config_refuses_non_integers():
+    for field in ("scenes", "pieces", "expert_max_expansions"):
+        with pytest.raises(InputError, match=field):
+            DatasetConfig(**{field: 2.5})
 
 
 def test_foreign_directory_refused(built, tmp_path):
@@ -53,6 +134,8 @@ def test_foreign_directory_refused(built, tmp_path):
     other = DatasetConfig(**{**CFG.to_dict(), "seed": 4})
     with pytest.raises(InputError, match="another config"):
         build_dataset(root, other, progress=False)
+    with pytest.raises(InputError, match="differs in expert_max_expansions"):
+        build_dataset(root, DatasetConfig(**{**CFG.to_dict(), "expert_max_expansions": 5000}), progress=False)
     (tmp_path / "junk.txt").write_text("x")
     with pytest.raises(InputError, match="not empty"):
         build_dataset(tmp_path, CFG, progress=False)

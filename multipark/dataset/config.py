@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import numbers
 from dataclasses import asdict, dataclass, field, fields
 
 import yaml
@@ -15,9 +16,32 @@ from multipark.io.errors import InputError
 DATASET_FORMAT_VERSION = 1
 
 
+def _shown(v) -> str:
+    """A number as a reader would write it: ``1000000`` as ``1,000,000``, a huge one as ``1e+21``."""
+    if isinstance(v, numbers.Integral) and abs(v) < 10 ** 15:
+        return f"{v:,}"
+    return f"{float(v):g}"
+
+
+# Upper bounds of the counts and sizes, each far beyond any sensible dataset and well below what
+# exhausts a machine: a value past one is a typo (``pieces: 1000000000`` would allocate gigabytes
+# per segment, ``scenes: 10**21`` would never finish), refused before any work starts.
+LIMITS: dict[str, tuple[int | float, str]] = {
+    "scenes": (1_000_000, "about 140 CPU-hours of expert planning"),
+    "seed": (2 ** 32 - 1, "the generator's seed range"),
+    "shard_size": (1_000, "a shard's scenes are planned and held in memory together"),
+    "expert_max_expansions": (1_000_000, "about 10 minutes of search per scene"),
+    "expert_time_limit": (3_600.0, "one hour per scene"),
+    "along_starts": (100, "extra samples per solution"),
+    "max_segments": (64, "gear segments per solution; the model's N_s is 8"),
+    "pieces": (256, "pieces per curvature chunk; the model's N_p is 16"),
+}
+
+
 @dataclass(frozen=True)
 class DatasetConfig:
-    """A dataset recipe. Two directories built from equal configs hold identical samples."""
+    """A dataset recipe. Two directories built from equal configs hold byte-identical shards
+    (on one machine, unless the expert's time cap fires: the shards count such scenes)."""
 
     scenes: int = 3000  # number of scenes (lots × targets) to generate
     seed: int = 0  # generator seed; test suites use other seeds (multipark.dataset.splits)
@@ -26,21 +50,32 @@ class DatasetConfig:
     type_mix: dict = field(default_factory=lambda: {"perpendicular": 0.4, "parallel": 0.3, "angled": 0.3})
     # share of scenes per slot type (normalised)
     shard_size: int = 50  # scenes per shard file
-    expert_time_limit: float = 5.0  # seconds per scene for the expert, all solutions together
+    expert_max_expansions: int = 6000  # the expert's budget per scene: search expansions, all solutions together
+    expert_time_limit: float = 30.0  # safety cap on the expert's wall time per scene [s]; counted when it fires
     shift_starts: bool = True  # also start samples at every gear shift point of each solution
     along_starts: int = 1  # extra samples at random points along the first segment of each solution
     max_segments: int = 8  # solutions with more gear segments are not used as samples
     pieces: int = 16  # N_p: pieces per curvature chunk stored with each segment
 
     def __post_init__(self):
-        for name in ("scenes", "shard_size", "pieces", "max_segments"):
-            if int(getattr(self, name)) <= 0:
+        for name in ("scenes", "shard_size", "pieces", "max_segments", "expert_max_expansions", "seed",
+                     "along_starts"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, numbers.Integral):
+                raise InputError(f"expected a whole number, got {v!r}", field=name)
+        for name in ("scenes", "shard_size", "pieces", "max_segments", "expert_max_expansions"):
+            if getattr(self, name) <= 0:
                 raise InputError(f"must be positive, got {getattr(self, name)}", field=name)
         for name in ("seed", "along_starts"):
             if getattr(self, name) < 0:
                 raise InputError(f"must not be negative, got {getattr(self, name)}", field=name)
-        if self.expert_time_limit <= 0:
-            raise InputError("must be positive", field="expert_time_limit")
+        t = self.expert_time_limit
+        if isinstance(t, bool) or not isinstance(t, numbers.Real) or not t > 0:
+            raise InputError(f"must be a positive number of seconds, got {t!r}", field="expert_time_limit")
+        for name, (limit, why) in LIMITS.items():
+            v = getattr(self, name)
+            if v > limit:
+                raise InputError(f"must be at most {_shown(limit)} ({why}), got {_shown(v)}", field=name)
         for name, allowed in (("difficulty_mix", ("normal", "complex", "extreme")),
                               ("type_mix", ("perpendicular", "parallel", "angled"))):
             mix = getattr(self, name)
@@ -67,7 +102,7 @@ class DatasetConfig:
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
     @classmethod
-    def from_dict(cls, d: dict, source: str = "config") -> "DatasetConfig":
+    def from_dict(cls, d: dict, source: str = "config") -> DatasetConfig:
         if not isinstance(d, dict):
             raise InputError("expected a mapping", file=source)
         names = {f.name for f in fields(cls)}
@@ -83,7 +118,7 @@ class DatasetConfig:
             raise InputError(str(e), file=source) from None
 
     @classmethod
-    def from_yaml(cls, path: str) -> "DatasetConfig":
+    def from_yaml(cls, path: str) -> DatasetConfig:
         try:
             with open(path, encoding="utf-8") as f:
                 d = yaml.safe_load(f) or {}

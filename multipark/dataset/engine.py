@@ -2,18 +2,26 @@
 
 Scene ``i`` of a dataset is target ``i mod 3`` of lot ``i // 3``; the lot's difficulty and slot
 type are drawn from the config's mixes with ``default_rng([seed, lot, 0x5eed])``, so a dataset's
-scenes are a deterministic function of its config. Its expert solutions are not quite: the
-expert works to wall-clock budgets, so on a slower or busier machine a scene may get fewer
-alternative solutions (or, rarely, none within the budget). Shard ``k`` holds scenes ``[k·shard_size, (k+1)·shard_size)``.
+scenes are a deterministic function of its config, and so are its expert solutions: the
+expert's budget is a number of search expansions (``expert_max_expansions``), not time. Its
+wall-time cap (``expert_time_limit``) is a safety net only; the shards list the scenes where it
+fired (``stats.time_capped``), the only ones whose solutions can differ between runs. Shards
+hold no timings (those go to ``shard-NNNNN.timing.json``), so two builds of one config on one
+machine write byte-identical shards, whatever the number of workers.
+Shard ``k`` holds scenes ``[k·shard_size, (k+1)·shard_size)``.
 A shard file is written atomically once all its scenes are planned, so a killed run loses at
-most the shards in flight and resumes with the missing ones; ``shards=(a, b)`` restricts a run
-to shard indices ``a ≤ k < b`` so separate machines can build disjoint parts of one dataset.
+most the shards in flight and resumes with the missing ones; a shard that is there but is no
+valid shard of this dataset (damaged, another index, another config, missing fields) is
+reported in one line and regenerated. ``shards=(a, b)`` restricts a run to shard indices
+``a ≤ k < b`` so separate machines can build disjoint parts of one dataset.
 """
 
 from __future__ import annotations
 
 import multiprocessing as mp
+import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +29,7 @@ from tqdm import tqdm
 
 from multipark.dataset.config import DATASET_FORMAT_VERSION, DatasetConfig
 from multipark.dataset.samples import expand_samples
-from multipark.dataset.shards import open_dataset_dir, shard_is_complete, write_shard
+from multipark.dataset.shards import open_dataset_dir, shard_problem, write_shard
 from multipark.dataset.splits import VAL_SEED, check_training_seed
 from multipark.io.errors import InputError
 from multipark.scenes.generator import TARGETS_PER_LOT, lot_scenes
@@ -50,7 +58,7 @@ def _solve(job: tuple[DatasetConfig, int]) -> tuple[int, dict, object, float]:
     config, index = job
     t0 = time.perf_counter()
     scene = dataset_scene(config, index)
-    plan = plan_scene(scene, time_limit=config.expert_time_limit)
+    plan = plan_scene(scene, max_expansions=config.expert_max_expansions, time_limit=config.expert_time_limit)
     return index, scene.to_dict(), plan, time.perf_counter() - t0
 
 
@@ -58,15 +66,18 @@ def _shard_scene_range(config: DatasetConfig, k: int) -> range:
     return range(k * config.shard_size, min((k + 1) * config.shard_size, config.scenes))
 
 
-def _finish_shard(config: DatasetConfig, k: int, results: dict[int, tuple]) -> dict:
+def _finish_shard(config: DatasetConfig, k: int, results: dict[int, tuple]) -> tuple[dict, dict]:
+    """The shard ``k`` (nothing in it depends on the clock) and its timing record."""
     from multipark.io.scene_io import scene_from_dict
 
-    scenes, samples, dropped = [], [], []
-    solved, seconds = 0, 0.0
+    scenes, samples, dropped, capped = [], [], [], []
+    solved, seconds = 0, []
     for pos, index in enumerate(_shard_scene_range(config, k)):
         scene_dict, plan, dt = results[index]
-        seconds += dt
+        seconds.append(round(dt, 3))
         scenes.append(scene_dict)
+        if plan.extra.get("expert", {}).get("time_capped"):
+            capped.append(scene_dict["id"])
         if not plan.ok:
             dropped.append({"scene_id": scene_dict["id"], "reason": plan.error or "expert failed"})
             continue
@@ -81,13 +92,21 @@ def _finish_shard(config: DatasetConfig, k: int, results: dict[int, tuple]) -> d
         samples += new
     kinds = {kind: sum(s["kind"] == kind for s in samples) for kind in ("full", "shift", "along")}
     stats = {"scenes": len(scenes), "solved": solved, "dropped": dropped, "samples": len(samples), "kinds": kinds,
-             "expert_seconds": round(seconds, 3)}
-    return {"version": DATASET_FORMAT_VERSION, "shard": k, "digest": config.digest(), "scenes": scenes,
-            "samples": samples, "stats": stats}
+             "time_capped": capped}
+    shard = {"version": DATASET_FORMAT_VERSION, "shard": k, "digest": config.digest(), "scenes": scenes,
+             "samples": samples, "stats": stats}
+    timing = {"shard": k, "expert_seconds": round(sum(seconds), 3), "scene_seconds": seconds}
+    return shard, timing
+
+
+def _stderr_line(line: str) -> None:
+    sys.stderr.write(line + "\n")
+    sys.stderr.flush()
 
 
 def build_dataset(root: str | Path, config: DatasetConfig, *, workers: int = 1, shards: tuple[int, int] | None = None,
-                  progress: bool = True, validation: bool = False) -> dict:
+                  progress: bool = True, validation: bool = False,
+                  report: Callable[[str], None] | None = _stderr_line) -> dict:
     """Generate (or complete) a dataset directory.
 
     Args:
@@ -97,9 +116,13 @@ def build_dataset(root: str | Path, config: DatasetConfig, *, workers: int = 1, 
         shards: optional ``(first, end)`` shard index range.
         progress: show a progress bar.
         validation: a validation set, whose seed must be the reserved validation seed.
+        report: called with one line per shard that is there but invalid (it is regenerated);
+            ``None``: silent. Default: standard error.
 
     Returns:
-        A summary: shards written now, shards already present, scenes planned now, seconds.
+        A summary: shards written now, shards already present, shards that were invalid and
+        are regenerated (``shards_replaced``, one line each in ``replaced``), scenes planned
+        now, seconds.
     """
     if validation:
         if config.seed != VAL_SEED:
@@ -110,7 +133,16 @@ def build_dataset(root: str | Path, config: DatasetConfig, *, workers: int = 1, 
     if not (0 <= first < end <= config.num_shards):
         raise InputError(f"shard range {first}:{end} is outside 0:{config.num_shards}", field="shards")
     open_dataset_dir(root, config)
-    todo = [k for k in range(first, end) if not shard_is_complete(root, k)]
+    todo, replaced = [], []
+    for k in range(first, end):
+        problem = shard_problem(root, k, config)
+        if problem is None:
+            continue
+        todo.append(k)
+        if problem != "missing":
+            replaced.append(f"{problem}; regenerating it")
+            if report is not None:
+                report(replaced[-1])
     jobs = [(config, i) for k in todo for i in _shard_scene_range(config, k)]
     t0 = time.perf_counter()
     pending: dict[int, dict[int, tuple]] = {k: {} for k in todo}
@@ -125,11 +157,12 @@ def build_dataset(root: str | Path, config: DatasetConfig, *, workers: int = 1, 
             pending[k][index] = (scene_dict, plan, dt)
             bar.update(1)
             if len(pending[k]) == len(_shard_scene_range(config, k)):
-                write_shard(root, k, _finish_shard(config, k, pending.pop(k)))
+                write_shard(root, k, *_finish_shard(config, k, pending.pop(k)))
     finally:
         bar.close()
         if pool:
             pool.terminate()
             pool.join()
-    return {"shards_written": len(todo), "shards_present": (end - first) - len(todo), "scenes_planned": len(jobs),
+    return {"shards_written": len(todo), "shards_present": (end - first) - len(todo),
+            "shards_replaced": len(replaced), "replaced": replaced, "scenes_planned": len(jobs),
             "seconds": round(time.perf_counter() - t0, 1)}

@@ -36,10 +36,9 @@ def suite_path(root: str | os.PathLike, difficulty: str) -> Path:
 
 def write_test_suites(root: str | os.PathLike, count: int = SUITE_SIZE) -> list[Path]:
     """Write the fixed test suites ``test-{normal,complex,extreme}.json`` into ``root``."""
+    from multipark.io.atomic import check_folder_writable
     from multipark.io.scene_io import write_scenes
     from multipark.scenes.generator import generate_scenes
-
-    from multipark.io.atomic import check_folder_writable
 
     root = check_folder_writable(root)
     try:

@@ -19,7 +19,7 @@ from torch.utils.data import Dataset
 from multipark.bev.config import BEVConfig
 from multipark.data.features import build_features
 from multipark.data.targets import build_targets
-from multipark.dataset.shards import read_manifest, read_shard
+from multipark.dataset.shards import read_dataset_shard, read_manifest_digest
 from multipark.io.errors import InputError
 from multipark.io.scene_io import scene_from_dict
 
@@ -46,14 +46,14 @@ class ShardDataset(Dataset):
         self._parsed: dict[int, object] = {}
         self._items: list[tuple[int, list[float], list[dict]]] = []  # (scene ref, start, solution)
         for root in roots:
-            config = read_manifest(root)
+            config, digest = read_manifest_digest(root)
             for k in range(config.num_shards):
                 try:
-                    shard = read_shard(root, k)
+                    shard = read_dataset_shard(root, k, config, digest)
                 except InputError as e:
-                    if "missing" in e.reason:
+                    if e.reason == "missing shard":
                         continue  # a partial dataset: use the shards that exist
-                    raise
+                    raise  # an invalid shard: one line naming it (multipark dataset regenerates it)
                 base = len(self._scenes)
                 self._scenes += shard["scenes"]
                 for s in shard["samples"]:
