@@ -53,26 +53,29 @@ def wilson(k: int, n: int, z: float = Z95) -> tuple[float, float]:
 _PLANNER = None
 
 
-def _planner(checkpoint: str | None, decoding: str, selection: str, top_k: int):
+def _planner(checkpoint: str | None, decoding: str, selection: str, top_k: int, clear_first: bool):
     global _PLANNER
     if _PLANNER is None:
         import torch
 
         from multipark.planner.learned import LearnedPlanner
+        from multipark.planner.selection import SelectionConfig
 
         torch.set_num_threads(1)
-        _PLANNER = LearnedPlanner(checkpoint, top_k=top_k, decoding=decoding, selection=selection)
+        config = SelectionConfig(clear_first=True) if clear_first else SelectionConfig()
+        _PLANNER = LearnedPlanner(checkpoint, top_k=top_k, decoding=decoding, selection=selection,
+                                  selection_config=config)
     return _PLANNER
 
 
-def _run(scenes: list, checkpoint: str | None, decoding: str, selection: str, top_k: int) -> list[dict]:
+def _run(scenes: list, checkpoint: str | None, decoding: str, selection: str, top_k: int,
+         clear_first: bool) -> list[dict]:
     """Plan and score a chunk of scenes (a top-level function for worker processes)."""
+    import multipark
     from multipark.collision.exact import ExactCollisionChecker
     from multipark.metrics.scene_metrics import DENSIFY_STEP, score_plan
 
-    import multipark
-
-    planner = _planner(checkpoint, decoding, selection, top_k)
+    planner = _planner(checkpoint, decoding, selection, top_k, clear_first)
     package = os.path.dirname(os.path.abspath(multipark.__file__))
     kinds_of = [[o.kind for o in s.obstacles] for s in scenes]
     rows = []
@@ -140,6 +143,7 @@ def main() -> None:
     ap.add_argument("--decoding", default="auto", choices=("auto", "beam", "rollout"))
     ap.add_argument("--selection", default="safety", choices=("safety", "score"))
     ap.add_argument("--top-k", type=int, default=4, help="first-segment branches per gear")
+    ap.add_argument("--clear-first", action="store_true", help="SelectionConfig(clear_first=True)")
     ap.add_argument("--workers", type=int, default=1, help="single-threaded worker processes (at most 2 here)")
     ap.add_argument("--chunk", type=int, default=10, help="scenes per work item")
     ap.add_argument("--out", default="", help="Markdown report")
@@ -154,7 +158,7 @@ def main() -> None:
     scenes = [s for path in args.scenes for s in read_scenes(path, require_scenes=True)]
     chunks = [scenes[i:i + args.chunk] for i in range(0, len(scenes), args.chunk)]
     work = partial(_run, checkpoint=args.checkpoint, decoding=args.decoding, selection=args.selection,
-                   top_k=args.top_k)
+                   top_k=args.top_k, clear_first=args.clear_first)
     t0 = time.perf_counter()
     if args.workers > 1:
         with multiprocessing.get_context("spawn").Pool(args.workers) as pool:
@@ -177,6 +181,7 @@ def main() -> None:
                        + ([f"--decoding {args.decoding}"] if args.decoding != "auto" else [])
                        + ([f"--selection {args.selection}"] if args.selection != "safety" else [])
                        + ([f"--top-k {args.top_k}"] if args.top_k != 4 else [])
+                       + (["--clear-first"] if args.clear_first else [])
                        + [f"--workers {args.workers}"] + ([f"--out {args.out}"] if args.out else []))
     files = "; ".join(_describe(p, args.seed) for p in args.scenes)
     lines = ["# Learned planner: safety selection against the true obstacles", "",
@@ -184,7 +189,8 @@ def main() -> None:
              f"- Machine: {cpu_name()}, {os.cpu_count()} cores, {platform.platform()}; batch 1, one thread per "
              f"process, {args.workers} process(es) at once; {wall:.0f} s wall.",
              f"- Package: `{package}`; checkpoint: {args.checkpoint or 'the shipped default'}; decoding "
-             f"{args.decoding}, selection {args.selection}, {args.top_k} first-segment branches per gear.",
+             f"{args.decoding}, selection {args.selection}{' (clear first)' if args.clear_first else ''}, "
+             f"{args.top_k} first-segment branches per gear.",
              f"- Scenes: {files}.",
              "- Success and collision: the metrics of `multipark evaluate` (exact footprint against the obstacle "
              "polygons, path densified to 0.1 m); rates with 95% Wilson intervals.",

@@ -6,14 +6,17 @@ import numpy as np
 import pytest
 import torch
 
-from multipark.data.features import bev_config_of
+from multipark.bev.config import BEVConfig
 from multipark.bev.grid import Grid
+from multipark.collision.grid import CellFootprintChecker
+from multipark.data.features import bev_config_of
 from multipark.model import build_model, rollout_paths
-from multipark.plan import Path, Segment
+from multipark.plan import Segment
 from multipark.planner.beam import BeamConfig, BeamDecoder, _Chain
-from multipark.planner.selection import CandidateSelector
+from multipark.planner.selection import CandidateSelector, SelectionConfig, densify_segments
 from multipark.vehicle import DEFAULT_VEHICLE
 from tests.test_model_batches import synthetic_batch, tiny_config
+from tests.test_planner_selection import _grazing_occ
 
 
 def _model(seed: int = 0):
@@ -67,11 +70,11 @@ def test_an_unpruned_beam_contains_every_rollout_chain():
     assert any(len(c.path.segments) > 1 for cands in out for c in cands)
 
 
-def _straight(y: float, logp: float, alive: bool, clearance: float, sel: CandidateSelector,
+def _straight(y: float, logp: float, alive: bool, safe: bool, sel: CandidateSelector,
               target: np.ndarray) -> _Chain:
     x = np.linspace(0.0, 8.0, 33)
     poses = np.stack([x, np.full_like(x, y), np.zeros_like(x)], axis=-1)
-    return _Chain([Segment(1, poses)], logp, clearance, alive, poses[-1].copy(),
+    return _Chain([Segment(1, poses)], logp, safe, alive, poses[-1].copy(),
                   0.0 if alive else sel.miss(poses[-1], target))
 
 
@@ -80,10 +83,10 @@ def test_pruning_keeps_safe_chains_before_likely_ones_and_drops_misses():
     sel = _selectors(model, 1)[0]
     target = np.array([8.0, 0.0, 0.0])
     dec = BeamDecoder(model, BeamConfig(width=2))
-    unsafe_likely = _straight(0.0, -0.1, True, -0.3, sel, target)
-    safe = _straight(0.0, -5.0, True, 0.4, sel, target)
-    missed = _straight(2.0, -1.0, False, 0.4, sel, target)  # stopped 2 m beside the target
-    arrived = _straight(0.0, -6.0, False, 0.4, sel, target)  # stopped at the target
+    unsafe_likely = _straight(0.0, -0.1, True, False, sel, target)
+    safe = _straight(0.0, -5.0, True, True, sel, target)
+    missed = _straight(2.0, -1.0, False, True, sel, target)  # stopped 2 m beside the target
+    arrived = _straight(0.0, -6.0, False, True, sel, target)  # stopped at the target
     assert abs(missed.miss - 2.0) < 1e-9 and arrived.miss == 0.0
     kept = dec._prune([unsafe_likely, safe, missed, arrived], sel)
     assert kept == [safe, arrived]
@@ -105,12 +108,56 @@ def test_beam_decoding_steers_around_an_obstacle_the_rollout_hits():
         out = beam.decode(b["bev"], b["target_pose"], sels)
         ref = model.generate(b["bev"], b["target_pose"], top_k=4)
         for i in range(2):
-            roll = [sels[i].clearance(p.path.poses()) for p in rollout_paths(ref, i)]
-            best = sels[i].clearance(out[i][0].path.poses())
-            # the beam searches a superset of first segments and keeps clear chains first
-            assert best >= 0.0 or max(roll) < 0.0
-            exercised += max(roll) >= 0.0 and roll[0] < 0.0  # the rollout's own best chain hits the block
+            roll = [sels[i].path_safe(p.path) for p in rollout_paths(ref, i)]
+            best = sels[i].path_safe(out[i][0].path)
+            # the beam searches a superset of first segments and keeps safe chains first
+            assert best or not any(roll)
+            exercised += any(roll) and not roll[0]  # the rollout's own best chain hits the block
     assert exercised
+
+
+def test_the_beam_prunes_a_chain_whose_nose_sweeps_a_cell_between_its_waypoints():
+    """A tight turn at the beam's 0.25 m waypoints: a cell between two of them makes the chain unsafe."""
+    bev = BEVConfig()
+    grid = Grid.ego(bev, np.zeros(3))
+    kappa = 0.25
+    s = np.arange(0.0, 2.0 + 1e-9, 0.25)
+    turn = np.stack([np.sin(kappa * s) / kappa, (1.0 - np.cos(kappa * s)) / kappa, kappa * s], axis=-1)
+    dense, _ = densify_segments([turn], 0.1)
+    found = None
+    for i, j in np.ndindex(grid.shape):
+        x, y = grid.pixel_to_local(np.array([i, j]))
+        if not (3.5 < x < 6.5 and -1.5 < y < 1.5):
+            continue
+        occ = np.zeros(grid.shape, dtype=bool)
+        occ[i, j] = True
+        chk = CellFootprintChecker(occ, grid, DEFAULT_VEHICLE)
+        if not chk.hits(turn).any() and chk.hits(dense).any():
+            found = occ.astype(np.float32)
+            break
+    assert found is not None
+    sel = CandidateSelector(found, bev, DEFAULT_VEHICLE)
+    assert not sel.collides(turn).any()  # every waypoint's footprint misses the cell
+    sweeping = _Chain([Segment(1, turn)], -0.1, True, True, turn[-1].copy())
+    back = np.stack([-s, np.zeros_like(s), np.zeros_like(s)], axis=-1)
+    reversing = _Chain([Segment(-1, back)], -5.0, True, True, back[-1].copy())
+    dec = BeamDecoder(_model(), BeamConfig(width=1))
+    dec._check([sweeping, reversing], sel)
+    assert not sweeping.safe and reversing.safe
+    assert dec._prune([sweeping, reversing], sel) == [reversing]
+
+
+def test_with_clear_first_the_beam_prunes_a_chain_that_grazes_an_obstacle_past_its_cells():
+    bev = BEVConfig()
+    target = np.array([8.0, 0.0, 0.0])
+    dec = BeamDecoder(_model(), BeamConfig(width=1))
+    for clear_first in (False, True):
+        sel = CandidateSelector(_grazing_occ(), bev, DEFAULT_VEHICLE, SelectionConfig(clear_first=clear_first))
+        grazing = _straight(0.0, -0.1, True, True, sel, target)  # the footprint overlaps the true block by 2 cm
+        wide = _straight(-0.3, -5.0, True, True, sel, target)
+        dec._check([grazing, wide], sel)
+        assert wide.safe and grazing.safe != clear_first
+        assert dec._prune([grazing, wide], sel) == [wide if clear_first else grazing]
 
 
 def test_bad_beam_sizes_and_models_are_refused():

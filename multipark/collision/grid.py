@@ -87,6 +87,145 @@ def footprint_cover(vehicle: Vehicle, reach: float) -> tuple[np.ndarray, np.ndar
     return np.concatenate(points), np.concatenate(depth)
 
 
+def centre_fill_reach(resolution: float) -> float:
+    """How far [m] an obstacle may reach past its occupied cells on a centre-filled raster.
+
+    A centre fill (:func:`multipark.bev.raster.fill_polygons`, the OCC raster of the model's
+    input) marks a cell when its *centre* lies inside an obstacle, so a partly covered cell may
+    stay free and the obstacle overhangs its occupied squares. For a half-plane with unit normal
+    ``n``, every point deeper than ``g = (r/2)(|n_x| + |n_y|)`` lies in a cell whose centre is
+    inside, hence in an occupied square: along an edge the overhang is at most ``g ≤ r·√2/2``;
+    at a right-angled corner the two offsets meet at ``√2·g ≤ r`` from the apex (reached when the
+    edges run at 45° to the raster). So every point of a convex obstacle with corners of at
+    least 90° and at least ``r·√2`` across lies within one cell side ``r`` of an occupied square.
+    Thinner obstacles may leave no occupied cell at all; no margin on the raster recovers them.
+    """
+    return float(resolution)
+
+
+class CellFootprintChecker:
+    """Exact test of the footprint, grown by a margin, against the occupied cells as whole squares.
+
+    A pose *hits* when the footprint rectangle grown by ``margin`` on every side intersects
+    (touching included) the square of an occupied cell: the separating-axis test of the two
+    rectangles, solved row by row of the raster for the range of columns whose squares meet
+    the grown footprint, and answered by a per-row prefix sum of the occupancy. Vectorised over
+    poses × rows; exact up to floating-point rounding. Cells off the raster count as free.
+
+    With ``block > 1`` the same test runs first on blocks of ``block × block`` cells (a block is
+    occupied when any of its cells is), which needs fewer rows per pose; only the poses that meet
+    an occupied block are tested cell by cell. A pose that misses every occupied block misses
+    every occupied cell, so the answer is the same, faster where most poses are far from obstacles.
+    """
+
+    def __init__(self, occupied: np.ndarray, grid: Grid, vehicle: Vehicle, margin: float = 0.0,
+                 block: int = 1):
+        """
+        Args:
+            occupied: ``(H, W)`` bool occupancy on ``grid``.
+            grid: the raster's geometry (either layout); poses are given in its frame.
+            vehicle: whose footprint is checked.
+            margin: how far [m] the footprint is grown on every side, >= 0.
+            block: cells per side of the coarse pre-test's blocks; 1: none.
+        """
+        occ = np.asarray(occupied).astype(bool)
+        if tuple(occ.shape) != grid.shape:
+            raise ValueError(f"occupancy is {tuple(occ.shape)}, the grid gives {grid.shape}")
+        if margin < 0.0:
+            raise ValueError(f"footprint margin must be non-negative, got {margin}")
+        self.grid, self.margin = grid, float(margin)
+        self.shape = occ.shape
+        self.any = bool(occ.any())
+        h, w = occ.shape
+        self._prefix = np.zeros((h, w + 1), dtype=np.int32)  # [i, j]: occupied cells of row i left of column j
+        np.cumsum(occ, axis=1, out=self._prefix[:, 1:])
+        outline = vehicle.body_outline()
+        lo, hi = outline.min(axis=0), outline.max(axis=0)
+        self._centre = 0.5 * (lo + hi)  # body frame
+        self._half = (0.5 * (hi - lo) + self.margin) / grid.resolution  # [cells]
+        a, _ = grid._affine()
+        self._to_pixel = np.linalg.inv(a) * grid.resolution  # grid-frame direction -> pixel direction (orthonormal)
+        radius = float(np.hypot(*self._half)) + 0.5
+        self._rows = np.arange(-int(np.ceil(radius)), int(np.ceil(radius)) + 1)  # row offsets that may meet
+        self._coarse = None
+        if block > 1 and self.any:
+            h, w = occ.shape
+            hb, wb = -(-h // block), -(-w // block)
+            padded = np.zeros((hb * block, wb * block), dtype=bool)  # cell [0, 0] keeps its place
+            padded[:h, :w] = occ
+            blocks = padded.reshape(hb, block, wb, block).any(axis=(1, 3))
+            side = block * grid.resolution
+            if grid.layout == "bev":  # rows from x_max down, columns from y_max down
+                coarse = Grid(grid.frame, grid.x_max - hb * side, grid.x_max, grid.y_max - wb * side, grid.y_max,
+                              side, "bev")
+            else:  # rows from y_min up, columns from x_min up
+                coarse = Grid(grid.frame, grid.x_min, grid.x_min + wb * side, grid.y_min, grid.y_min + hb * side,
+                              side, "xy")
+            self._coarse = CellFootprintChecker(blocks, coarse, vehicle, margin)
+
+    def hits(self, poses) -> np.ndarray:
+        """Whether the grown footprint at each grid-frame pose meets an occupied cell.
+
+        Args:
+            poses: ``(N, 3)`` (or ``(..., 3)``) rear-axle poses in the grid frame.
+
+        Returns:
+            ``(N,)`` (or ``(...)``) bool.
+        """
+        p = np.asarray(poses, dtype=float)
+        shape = p.shape[:-1]
+        p = p.reshape(-1, 3)
+        if not self.any or len(p) == 0:
+            return np.zeros(shape, dtype=bool)
+        if self._coarse is None:
+            return self._hits(p).reshape(shape)
+        out = self._coarse._hits(p)
+        near = np.flatnonzero(out)
+        out[near] = self._hits(p[near])
+        return out.reshape(shape)
+
+    def _hits(self, p: np.ndarray) -> np.ndarray:
+        """:meth:`hits` of ``(N, 3)`` poses on this raster alone."""
+        if len(p) == 0:
+            return np.zeros(0, dtype=bool)
+        c, s = np.cos(p[:, 2]), np.sin(p[:, 2])
+        centre = p[:, :2] + np.stack([c * self._centre[0] - s * self._centre[1],
+                                      s * self._centre[0] + c * self._centre[1]], axis=-1)
+        ci = self.grid.local_to_pixel(centre)  # (N, 2) pixel coordinates of the rectangle's centre
+        u = np.stack([c, s], axis=-1) @ self._to_pixel.T  # (N, 2) long axis in pixel axes
+        v = np.stack([-s, c], axis=-1) @ self._to_pixel.T  # short axis
+        a, b = self._half
+        ei = 0.5 + a * np.abs(u[:, 0]) + b * np.abs(v[:, 0])  # half extent along rows, squares included
+        ej = 0.5 + a * np.abs(u[:, 1]) + b * np.abs(v[:, 1])
+        au = a + 0.5 * (np.abs(u[:, 0]) + np.abs(u[:, 1]))  # slab half widths, squares included
+        bv = b + 0.5 * (np.abs(v[:, 0]) + np.abs(v[:, 1]))
+        row = np.round(ci[:, 0:1]) + self._rows  # (N, R) candidate rows
+        di = row - ci[:, 0:1]
+        ok = np.abs(di) <= ei[:, None]
+        lo = np.broadcast_to(ci[:, 1:2] - ej[:, None], di.shape)
+        hi = np.broadcast_to(ci[:, 1:2] + ej[:, None], di.shape)
+        for axis, half in ((u, au), (v, bv)):
+            # |axis_i * di + axis_j * dj| <= half, dj = column - centre column
+            ki, kj = axis[:, 0:1], axis[:, 1:2]
+            flat = np.abs(kj) < 1e-12
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t0 = (-half[:, None] - ki * di) / kj
+                t1 = (half[:, None] - ki * di) / kj
+            inside = np.abs(ki * di) <= half[:, None]
+            s0 = np.where(flat, np.where(inside, -np.inf, np.inf), np.minimum(t0, t1)) + ci[:, 1:2]
+            s1 = np.where(flat, np.where(inside, np.inf, -np.inf), np.maximum(t0, t1)) + ci[:, 1:2]
+            lo, hi = np.maximum(lo, s0), np.minimum(hi, s1)
+        h, w = self.shape
+        ok &= (row >= 0) & (row < h)
+        j0 = np.clip(np.ceil(lo - 1e-9), 0, w).astype(np.int64)
+        j1 = np.clip(np.floor(hi + 1e-9) + 1, 0, w).astype(np.int64)
+        ok &= j1 > j0
+        r = np.clip(row, 0, h - 1).astype(np.int64)
+        flat_prefix = self._prefix.ravel()
+        count = flat_prefix[r * (w + 1) + j1] - flat_prefix[r * (w + 1) + j0]
+        return ((count > 0) & ok).any(axis=1)
+
+
 class GridCollisionChecker:
     """Fast, conservative collision and clearance queries for one scene (module docstring)."""
 

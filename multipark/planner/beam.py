@@ -7,12 +7,14 @@ segment by segment: a chain may continue with any of its gear's ``branch`` best 
 after each segment only the ``width`` best chains of a scene are kept. "Best" is, larger first:
 
     log-probability of the chain (paper Eq. 2, as the rollout scores it)
-    − ``unsafe_penalty`` if the chain's footprint comes closer than ``min_clearance`` to an
-      occupied OCC cell (the estimate of :class:`~multipark.planner.selection.CandidateSelector`
-      on the raster the network saw — no scene polygon is used)
+    − ``unsafe_penalty`` if the chain is not safe: one of its segments fails the first test of
+      :class:`~multipark.planner.selection.CandidateSelector` on the raster the network saw — the
+      footprint against the occupied OCC cells as whole squares, exactly, at every pose densified
+      to the collision metric's 0.1 m (with ``clear_first``, the footprint grown by how far an
+      obstacle may overhang its cells); no scene polygon is used
     − ``miss_penalty`` + the endpoint error, if the chain has stopped away from the target.
 
-So a collision-free chain beats any colliding one, and among safe chains the network's
+So a safe chain beats any unsafe one, and among safe chains the network's
 probabilities decide. Every chain the rollout can produce is in the search space: the stop
 option at each step is scored as the rollout scores it (the padding query's log-probability,
 or ``log(1 − validity)`` when the best query is invalid), and a chain continues only with
@@ -49,7 +51,7 @@ class BeamConfig:
     width: int = 16  # chains kept per scene after each segment
     branch: int = 4  # best valid queries of its gear a chain may continue with
     first_branch: int = 4  # first-segment queries per gear
-    unsafe_penalty: float = 1000.0  # [log-prob] for a chain closer than min_clearance to an obstacle
+    unsafe_penalty: float = 1000.0  # [log-prob] for a chain that fails the selector's safety test
     miss_penalty: float = 100.0  # [log-prob] for a stopped chain away from the target (+ its error in m)
     max_step: float = 0.25  # [m] dense integration step of the segments
     max_segments: int | None = 12  # segments per chain; None: the model's N_s (the rollout's limit)
@@ -75,7 +77,7 @@ def supports_beam(model: torch.nn.Module) -> bool:
 class _Chain:
     segments: list[Segment] = field(default_factory=list)  # dense poses, joints exact
     logp: float = 0.0
-    clearance: float = float("inf")
+    safe: bool = True  # every segment passes the selector's first test (CandidateSelector.segments_safe)
     alive: bool = True
     start: np.ndarray = field(default_factory=lambda: np.zeros(3))  # next segment's start, as the rollout integrates it
     miss: float = 0.0  # endpoint error [m] once stopped (CandidateSelector.miss), 0 at the target
@@ -110,18 +112,26 @@ class BeamDecoder:
 
     def _key(self, chain: _Chain, selector: CandidateSelector) -> float:
         k = chain.logp
-        if chain.clearance < selector.config.min_clearance:
+        if not chain.safe:
             k -= self.config.unsafe_penalty
         if not chain.alive and chain.miss > 0.0:
             k -= self.config.miss_penalty + chain.miss
         return k
 
-    def _extend(self, chain: _Chain, gear: int, ds: float, kappa: np.ndarray, logp: float,
-                selector: CandidateSelector) -> _Chain:
+    def _extend(self, chain: _Chain, gear: int, ds: float, kappa: np.ndarray, logp: float) -> _Chain:
+        """``chain`` grown by one segment; its safety is the parent's until :meth:`_check` tests the segment."""
         poses = chunk_to_poses(chain.end, ds, kappa, gear, max_step=self.config.max_step)
-        clear = min(chain.clearance, selector.clearance(poses))
         start = integrate_chunk(chain.start, ds, kappa, gear)[-1]
-        return _Chain(chain.segments + [Segment(gear, poses)], chain.logp + logp, clear, True, start)
+        return _Chain(chain.segments + [Segment(gear, poses)], chain.logp + logp, chain.safe, True, start)
+
+    @staticmethod
+    def _check(grown: list[_Chain], selector: CandidateSelector) -> list[_Chain]:
+        """Tests the new last segments of ``grown`` in one batch (an unsafe chain stays unsafe)."""
+        todo = [c for c in grown if c.safe]
+        tested = selector.segments_safe([c.segments[-1].poses for c in todo], clear=selector.prunes_by_clear)
+        for c, ok in zip(todo, tested):
+            c.safe = bool(ok)
+        return grown
 
     @torch.no_grad()
     def decode(self, bev: torch.Tensor, target_pose: torch.Tensor,
@@ -150,9 +160,8 @@ class BeamDecoder:
             first = []
             for row, gear in ((0, 1), (1, -1)):
                 for q in np.argsort(-logp[i, row, :pad], kind="stable")[: cfg.first_branch]:
-                    first.append(self._extend(_Chain(), gear, ds[i, row, q], kappa[i, row, q], logp[i, row, q],
-                                              selectors[i]))
-            beams.append(self._prune(first, selectors[i]))
+                    first.append(self._extend(_Chain(), gear, ds[i, row, q], kappa[i, row, q], logp[i, row, q]))
+            beams.append(self._prune(self._check(first, selectors[i]), selectors[i]))
         for _ in range(1, cfg.max_segments or mcfg.n_segments):
             if not any(c.alive for beam in beams for c in beam):
                 break
@@ -167,6 +176,7 @@ class BeamDecoder:
             ds, kappa = d["ds"].double().cpu().numpy(), d["kappa"].double().cpu().numpy()
             for i, beam in enumerate(beams):
                 grown: list[_Chain] = []
+                new: list[_Chain] = []
                 for k, c in enumerate(beam):
                     if not c.alive:
                         grown.append(c)
@@ -177,11 +187,12 @@ class BeamDecoder:
                     best = int(np.argmax(lp))
                     # the rollout stops on an invalid best query with log(1 - validity), else on padding
                     stop = -float(np.logaddexp(0.0, vl[best])) if best != pad and vl[best] < 0.0 else float(lp[pad])
-                    grown.append(_Chain(c.segments, c.logp + stop, c.clearance, False, c.start,
+                    grown.append(_Chain(c.segments, c.logp + stop, c.safe, False, c.start,
                                         selectors[i].miss(c.end, targets[i])))
                     order = [q for q in np.argsort(-lp[:pad], kind="stable") if vl[q] >= 0.0][: cfg.branch]
-                    for q in order:
-                        grown.append(self._extend(c, gear, ds[i, k, row, q], kappa[i, k, row, q], lp[q], selectors[i]))
+                    new += [self._extend(c, gear, ds[i, k, row, q], kappa[i, k, row, q], lp[q]) for q in order]
+                    grown += new[len(new) - len(order):]
+                self._check(new, selectors[i])  # the chains in `grown` are tested in place
                 beams[i] = self._prune(grown, selectors[i])
         out = []
         for i, beam in enumerate(beams):
@@ -191,7 +202,7 @@ class BeamDecoder:
             score = np.exp(lp - lp.max())
             score /= score.sum()
             cands = [Candidate(float(s), Path(c.segments)) for s, c in zip(score, beam)]
-            order, _ = selectors[i].rank(cands, targets[i])
+            order, _ = selectors[i].rank(cands, targets[i], passed=[c.safe for c in beam])
             out.append([cands[j] for j in order])
         return out
 

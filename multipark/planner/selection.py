@@ -5,25 +5,49 @@ planner then picks one, seeing only what the network saw: the OCC raster of its 
 ego frame of the planning start, and the target pose. No scene polygon is used here, so the
 same selection runs on perceived occupancy.
 
-Each candidate gets:
-- ``clearance`` [m]: the smallest estimated distance from the footprint to an occupied OCC
-  cell along the path (negative on overlap), from the raster's ESDF sampled at a disc cover of
-  the footprint (:func:`multipark.collision.grid.footprint_cover`), so a 0.2 m raster resolves
-  contacts to about one cell; poses off the raster see the border value;
-- ``endpoint`` ``(|Δx|, |Δy|, |Δψ|)``: the final pose in the target pose's frame.
+Safety is tested on that raster at every pose of the path densified to ``check_step`` (the 0.1 m
+of the collision metric, so no pose the metric checks is skipped: waypoints may be 0.5 m apart,
+and a turning nose sweeps a cell between two of them), exactly, with the footprint rectangle
+against the occupied cells taken as whole squares (:class:`multipark.collision.grid.CellFootprintChecker`).
+Two tests, one inside the other:
+
+- **safe**: the footprint, grown by ``min_clearance``, meets no occupied square. A contact with
+  an occupied square is seen however shallow (an ESDF sampled at points resolves about a cell).
+- **clear**: the footprint grown, in addition, by how far an obstacle may overhang its occupied
+  cells meets no occupied square. The OCC raster is a centre fill
+  (:func:`multipark.bev.raster.fill_polygons`): a cell is occupied when its centre lies inside an
+  obstacle, so a partly covered cell stays free and an obstacle reaches past its occupied squares
+  by up to ``r·√2/2`` along an edge and ``r`` at a right-angled corner (``r`` the cell side,
+  :func:`multipark.collision.grid.centre_fill_reach`). A clear path touches no obstacle the raster
+  resolves (convex, at least ``r·√2`` across); obstacles thinner than that may leave no cell.
+
+A safe path that is not clear passes within about a cell of an obstacle: on a 0.2 m raster the
+raster cannot tell a grazing contact from the few centimetres a tight slot leaves, so clear is
+a preference, not a requirement, unless ``clear_first``.
+
+Each candidate gets ``safe``, ``clear``, ``endpoint`` ``(|Δx|, |Δy|, |Δψ|)`` (the final pose in
+the target pose's frame) and, for information, ``clearance`` [m]: the smallest estimated
+distance from the footprint to an occupied cell at the path's own poses (negative on overlap),
+from the raster's ESDF sampled at a disc cover of the footprint
+(:func:`multipark.collision.grid.footprint_cover`); poses off the raster see the border value.
 
 Ranking, lexicographic (smaller first):
-1. unsafe (``clearance < min_clearance``);
+1. not safe;
 2. not at the target (``|Δx| > reach_long`` or ``|Δy| > reach_lat`` or ``|Δψ| > reach_yaw``);
-3. the endpoint error ``|Δx| + |Δy| + L·|Δψ|`` (``L``, the wheelbase, turns heading into metres)
+3. not clear (so among paths that park, one that keeps a cell's distance wins);
+4. the endpoint error ``|Δx| + |Δy| + L·|Δψ|`` (``L``, the wheelbase, turns heading into metres)
    for candidates that miss the target — the closer miss first — and 0 for those that reach it;
-4. the model's score (higher first), so among equally good paths the network's choice stands.
+5. the model's score (higher first), so among equally good paths the network's choice stands.
+
+With ``clear_first``, not clear comes first (before 1): a clear path that stops short beats a
+safe one that parks.
 
 The default reach tolerances correspond to a cover rate above 0.9 in a standard slot.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,19 +55,60 @@ import numpy as np
 from multipark.bev.config import BEVConfig
 from multipark.bev.grid import Grid
 from multipark.bev.raster import bilinear_pixels, signed_distance
-from multipark.collision.grid import footprint_cover
-from multipark.geometry.se2 import relative
-from multipark.plan import Candidate
+from multipark.collision.grid import CellFootprintChecker, centre_fill_reach, footprint_cover
+from multipark.geometry.se2 import relative, wrap_angle
+from multipark.metrics.scene_metrics import DENSIFY_STEP
+from multipark.plan import Candidate, Path
 from multipark.vehicle import Vehicle
 
 SELECTIONS = ("safety", "score")
+MAX_YAW_STEP = 0.05  # [rad] yaw step of the densification, as the collision metric's (multipark.collision.exact.densify)
+
+
+def densify_segments(segments: Sequence[np.ndarray], step: float,
+                     max_yaw_step: float = MAX_YAW_STEP) -> tuple[np.ndarray, np.ndarray]:
+    """Several segments' poses densified as :func:`multipark.collision.exact.densify` does, in one pass.
+
+    Each waypoint interval is split into equal parts, at most ``step`` long and turning at most
+    ``max_yaw_step`` each (positions linearly, yaw along the shortest angle); waypoints are kept.
+
+    Args:
+        segments: ``(N_k, 3)`` poses of each segment.
+        step: largest distance between consecutive poses [m].
+
+    Returns:
+        ``(M, 3)`` poses and ``(M,)`` the index of the segment each belongs to.
+    """
+    poses = np.concatenate([np.asarray(s, dtype=float).reshape(-1, 3) for s in segments])
+    sizes = np.array([len(np.asarray(s).reshape(-1, 3)) for s in segments], dtype=np.int64)
+    owner = np.repeat(np.arange(len(sizes)), sizes)
+    last = np.cumsum(sizes) - 1  # each segment's final pose, kept as it is
+    first = np.ones(len(poses), dtype=bool)  # an interval starts at every pose but a segment's last
+    first[last[sizes > 0]] = False
+    k = np.flatnonzero(first)
+    dxy = poses[k + 1, :2] - poses[k, :2]
+    dyaw = wrap_angle(poses[k + 1, 2] - poses[k, 2])
+    parts = np.maximum(np.ceil(np.linalg.norm(dxy, axis=1) / step - 1e-9), np.ceil(np.abs(dyaw) / max_yaw_step - 1e-9))
+    parts = np.maximum(parts, 1).astype(np.int64)
+    idx = np.repeat(np.arange(len(k)), parts)
+    frac = (np.arange(parts.sum()) - np.repeat(np.cumsum(parts) - parts, parts)) / parts[idx]
+    inner = np.empty((len(idx), 3))
+    inner[:, :2] = poses[k[idx], :2] + frac[:, None] * dxy[idx]
+    inner[:, 2] = poses[k[idx], 2] + frac * dyaw[idx]
+    ends = last[sizes > 0]
+    out = np.concatenate([inner, poses[ends]])
+    own = np.concatenate([owner[k[idx]], owner[ends]])
+    return out, own
 
 
 @dataclass(frozen=True)
 class SelectionConfig:
     """Thresholds of the ranking (module docstring)."""
 
-    min_clearance: float = 0.0  # [m] estimated clearance a safe path keeps from occupied cells
+    min_clearance: float = 0.0  # [m] growth of the footprint in the safe test (and under the clear one)
+    obstacle_reach: float | None = None  # [m] extra growth in the clear test; None: centre_fill_reach (one cell)
+    clear_first: bool = False  # rank (and prune the beam) by clear before anything else
+    check_step: float = DENSIFY_STEP  # [m] poses are tested at most this far apart (the collision metric's step)
     reach_long: float = 0.4  # [m]
     reach_lat: float = 0.25  # [m]
     reach_yaw: float = 0.087  # [rad], 5 degrees
@@ -53,12 +118,13 @@ class SelectionConfig:
 class CandidateReport:
     """What the selection measured of one candidate."""
 
-    clearance: float
-    long_offset: float
-    lat_offset: float
-    yaw_offset: float
-    safe: bool
+    clearance: float  # [m] ESDF estimate (module docstring), for information
+    long_offset: float  # [m]
+    lat_offset: float  # [m]
+    yaw_offset: float  # [rad]
+    safe: bool  # the footprint meets no occupied cell along the densified path
     reaches: bool
+    clear: bool  # nor does the footprint grown by the obstacles' reach past their cells
 
 
 class CandidateSelector:
@@ -76,13 +142,55 @@ class CandidateSelector:
         self.grid = Grid.ego(bev, np.zeros(3))
         if tuple(occ.shape) != self.grid.shape:
             raise ValueError(f"OCC raster is {tuple(occ.shape)}, the BEV config gives {self.grid.shape}")
-        self.esdf = signed_distance(np.asarray(occ) > 0.5, bev.resolution)
+        occupied = np.asarray(occ) > 0.5
+        self.reach = centre_fill_reach(bev.resolution) if config.obstacle_reach is None else float(config.obstacle_reach)
+        margin = float(config.min_clearance)
+        self._tests = {False: CellFootprintChecker(occupied, self.grid, vehicle, margin, block=4),
+                       True: CellFootprintChecker(occupied, self.grid, vehicle, margin + self.reach, block=4)}
+        self.esdf = signed_distance(occupied, bev.resolution)
         self.samples, self.depth = footprint_cover(vehicle, 0.25 * bev.resolution)
         self.wheelbase = float(vehicle.wheelbase)
         self.config = config
 
+    @property
+    def prunes_by_clear(self) -> bool:
+        """Whether the test that decides first (and that beam decoding prunes by) is clear, not safe."""
+        return bool(self.config.clear_first)
+
+    def collides(self, poses: np.ndarray, clear: bool = False) -> np.ndarray:
+        """Per ``(N, 3)`` ego-frame pose, whether the footprint fails the safe (or ``clear``) test → ``(N,)``."""
+        return self._tests[bool(clear)].hits(np.asarray(poses, dtype=float).reshape(-1, 3))
+
+    def segments_safe(self, segments: Sequence[np.ndarray], clear: bool = False) -> np.ndarray:
+        """Whether each segment passes the safe (or ``clear``) test at all its poses densified to ``check_step``.
+
+        Args:
+            segments: ``(N_k, 3)`` ego-frame poses of each segment (one batched test for all).
+
+        Returns:
+            ``(len(segments),)`` bool.
+        """
+        if len(segments) == 0:
+            return np.zeros(0, dtype=bool)
+        dense, owner = densify_segments(segments, self.config.check_step)
+        hit = np.zeros(len(segments), dtype=bool)
+        hit[owner[self.collides(dense, clear)]] = True
+        return ~hit
+
+    def path_safe(self, path: Path, clear: bool = False) -> bool:
+        """Whether a whole ego-frame path passes the safe (or ``clear``) test."""
+        return bool(self.paths_safe([path], clear)[0])
+
+    def paths_safe(self, paths: Sequence[Path], clear: bool = False) -> np.ndarray:
+        """:meth:`path_safe` of several paths in one batched test → ``(len(paths),)`` bool."""
+        segs = [seg.poses for p in paths for seg in p.segments]
+        owner = np.repeat(np.arange(len(paths)), [len(p.segments) for p in paths])
+        failed = np.zeros(len(paths), dtype=bool)
+        failed[owner[~self.segments_safe(segs, clear)]] = True
+        return ~failed
+
     def clearance(self, poses: np.ndarray) -> float:
-        """Smallest footprint clearance [m] over ``(N, 3)`` ego-frame poses."""
+        """Smallest estimated footprint clearance [m] over ``(N, 3)`` ego-frame poses (ESDF, for information)."""
         p = np.asarray(poses, dtype=float).reshape(-1, 3)
         c, s = np.cos(p[:, 2:3]), np.sin(p[:, 2:3])
         x = p[:, 0:1] + c * self.samples[:, 0] - s * self.samples[:, 1]
@@ -105,20 +213,44 @@ class CandidateSelector:
     def _miss(self, lon: float, lat: float, yaw: float, reaches: bool) -> float:
         return 0.0 if reaches else lon + lat + self.wheelbase * yaw
 
-    def report(self, cand: Candidate, target: np.ndarray) -> CandidateReport:
-        """Clearance and endpoint offsets of one ego-frame candidate; ``target`` ``(3,)`` ego frame."""
-        clear = self.clearance(cand.path.poses())
-        lon, lat, yaw, reaches = self.endpoint(cand.path.final_pose(), target)
-        return CandidateReport(clearance=clear, long_offset=lon, lat_offset=lat, yaw_offset=yaw,
-                               safe=clear >= self.config.min_clearance, reaches=reaches)
+    def report(self, cand: Candidate, target: np.ndarray, safe: bool | None = None,
+               clear: bool | None = None) -> CandidateReport:
+        """Safety, clearance and endpoint offsets of one ego-frame candidate; ``target`` ``(3,)`` ego frame.
 
-    def rank(self, cands: list[Candidate], target: np.ndarray) -> tuple[list[int], list[CandidateReport]]:
-        """Candidate indices best first, and each candidate's report (in input order)."""
-        reports = [self.report(c, target) for c in cands]
+        ``safe`` and ``clear``, when given, are the candidate's known test results (not run again).
+        """
+        clearance = self.clearance(cand.path.poses())
+        lon, lat, yaw, reaches = self.endpoint(cand.path.final_pose(), target)
+        safe = self.path_safe(cand.path) if safe is None else bool(safe)
+        clear = (safe and self.path_safe(cand.path, clear=True)) if clear is None else bool(clear)
+        return CandidateReport(clearance=clearance, long_offset=lon, lat_offset=lat, yaw_offset=yaw,
+                               safe=safe, reaches=reaches, clear=clear)
+
+    def rank(self, cands: list[Candidate], target: np.ndarray,
+             passed: Sequence[bool] | None = None) -> tuple[list[int], list[CandidateReport]]:
+        """Candidate indices best first, and each candidate's report (in input order).
+
+        ``passed``, when given, is each candidate's known result of the test that decides first
+        (:attr:`prunes_by_clear`: the beam's, which tested every segment as it grew); the other
+        test, and both otherwise, run here in one batch per test.
+        """
+        paths = [c.path for c in cands]
+        if self.prunes_by_clear:
+            clear = self.paths_safe(paths, clear=True) if passed is None else np.asarray(passed, dtype=bool)
+            safe = clear.copy()  # clear implies safe
+            if (~clear).any():
+                safe[~clear] = self.paths_safe([p for p, c in zip(paths, clear) if not c])
+        else:
+            safe = self.paths_safe(paths) if passed is None else np.asarray(passed, dtype=bool)
+            clear = np.zeros(len(cands), dtype=bool)  # not safe implies not clear
+            if safe.any():
+                clear[safe] = self.paths_safe([p for p, s in zip(paths, safe) if s], clear=True)
+        reports = [self.report(c, target, s, k) for c, s, k in zip(cands, safe, clear)]
 
         def key(i: int) -> tuple:
             r = reports[i]
             miss = self._miss(r.long_offset, r.lat_offset, r.yaw_offset, r.reaches)
-            return (not r.safe, not r.reaches, miss, -cands[i].score)
+            order = (not r.safe, not r.reaches, not r.clear, miss, -cands[i].score)
+            return ((not r.clear,) + order) if self.config.clear_first else order
 
         return sorted(range(len(cands)), key=key), reports
