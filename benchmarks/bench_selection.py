@@ -14,8 +14,12 @@ The package is imported from ``PYTHONPATH`` when set, so one script measures sev
 trees (the report names the one it imported)::
 
     multipark suites --out runs/suites
-    python benchmarks/bench_selection.py runs/suites/test-{normal,complex,extreme}.json --seed 1001 \\
-        --workers 2 --out docs/benchmarks/selection.md
+    PYTHONPATH=/tmp/tree-before python benchmarks/bench_selection.py \\
+        runs/suites/test-{normal,complex,extreme}.json --workers 2 --out docs/benchmarks/selection.md --label before
+    PYTHONPATH=/tmp/tree-after python benchmarks/bench_selection.py \\
+        runs/suites/test-{normal,complex,extreme}.json --workers 2 --out docs/benchmarks/selection.md --label after --append
+
+(``/tmp/tree-*``: e.g. ``git worktree add /tmp/tree-after COMMIT``.)
 """
 
 from __future__ import annotations
@@ -80,12 +84,12 @@ def _run(scenes: list, checkpoint: str | None, decoding: str, selection: str, to
     kinds_of = [[o.kind for o in s.obstacles] for s in scenes]
     rows = []
     for scene, kinds in zip(scenes, kinds_of):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         plan = planner.plan(scene)
-        ms = (time.perf_counter() - t0) * 1000.0
+        ms, cpu_ms = (time.perf_counter() - t0) * 1000.0, (time.process_time() - c0) * 1000.0
         m = score_plan(scene, plan)
         row = {"package": package, "scene_id": scene.id, "difficulty": scene.difficulty, "success": bool(m["success"]),
-               "collision": bool(m["collision"]), "planned": bool(m["planned"]), "time_ms": ms,
+               "collision": bool(m["collision"]), "planned": bool(m["planned"]), "time_ms": ms, "cpu_ms": cpu_ms,
                "candidates": 1 + len(plan.candidates) if plan.ok else 0,
                "free_candidate": None, "successful_free_candidate": None, "hit_kinds": []}
         if m["collision"]:
@@ -123,12 +127,28 @@ def _describe(path: str, seed: str) -> str:
     return f"`{path}` ({len(obj.get('scenes', []))} scenes, {made}; sha256 {hashlib.sha256(data).hexdigest()[:12]}…)"
 
 
+def _revision(package: str) -> str:
+    """The git commit of the tree holding ``package`` (with ``+changes`` when its files differ from it)."""
+    import subprocess
+
+    def git(*cmd: str) -> str:
+        return subprocess.run(["git", "-C", package, *cmd], capture_output=True, text=True, check=True).stdout.strip()
+
+    try:
+        head = git("rev-parse", "--short", "HEAD")
+        dirty = git("status", "--porcelain", "--untracked-files=no", "--", ".")
+    except (OSError, subprocess.CalledProcessError):
+        return "not a git tree"
+    return f"commit {head}" + (" +changes" if dirty else "")
+
+
 def _summary(rows: list[dict]) -> dict:
     n = len(rows)
     succ = sum(r["success"] for r in rows)
     coll = sum(r["collision"] for r in rows)
     times = [r["time_ms"] for r in rows]
-    return {"n": n, "succ": succ, "coll": coll,
+    cpu = [r["cpu_ms"] for r in rows]
+    return {"cpu_median_ms": float(np.median(cpu)) if cpu else float("nan"),"n": n, "succ": succ, "coll": coll,
             "avoidable": sum(bool(r["free_candidate"]) for r in rows),
             "avoidable_success": sum(bool(r["successful_free_candidate"]) for r in rows),
             "median_ms": float(np.median(times)) if times else float("nan"),
@@ -147,6 +167,8 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=1, help="single-threaded worker processes (at most 2 here)")
     ap.add_argument("--chunk", type=int, default=10, help="scenes per work item")
     ap.add_argument("--out", default="", help="Markdown report")
+    ap.add_argument("--label", default="", help="heading of this run's section")
+    ap.add_argument("--append", action="store_true", help="add this run's section to --out instead of replacing it")
     ap.add_argument("--json", default="", help="per-scene rows")
     args = ap.parse_args()
 
@@ -182,23 +204,27 @@ def main() -> None:
                        + ([f"--selection {args.selection}"] if args.selection != "safety" else [])
                        + ([f"--top-k {args.top_k}"] if args.top_k != 4 else [])
                        + (["--clear-first"] if args.clear_first else [])
-                       + [f"--workers {args.workers}"] + ([f"--out {args.out}"] if args.out else []))
+                       + [f"--workers {args.workers}"] + ([f"--out {args.out}"] if args.out else [])
+                       + ([f"--label '{args.label}'"] if args.label else []) + (["--append"] if args.append else []))
+    if os.environ.get("PYTHONPATH"):
+        command = f"PYTHONPATH={os.environ['PYTHONPATH']} {command}"
     files = "; ".join(_describe(p, args.seed) for p in args.scenes)
-    lines = ["# Learned planner: safety selection against the true obstacles", "",
-             f"`{command}`", "",
+    lines = ([] if args.append else ["# Learned planner: safety selection against the true obstacles", ""])
+    lines += ([f"## {args.label}", ""] if args.label else []) + [f"`{command}`", "",
              f"- Machine: {cpu_name()}, {os.cpu_count()} cores, {platform.platform()}; batch 1, one thread per "
              f"process, {args.workers} process(es) at once; {wall:.0f} s wall.",
-             f"- Package: `{package}`; checkpoint: {args.checkpoint or 'the shipped default'}; decoding "
+             f"- Package: `{package}` ({_revision(package)}); checkpoint: {args.checkpoint or 'the shipped default'}; decoding "
              f"{args.decoding}, selection {args.selection}{' (clear first)' if args.clear_first else ''}, "
              f"{args.top_k} first-segment branches per gear.",
              f"- Scenes: {files}.",
              "- Success and collision: the metrics of `multipark evaluate` (exact footprint against the obstacle "
              "polygons, path densified to 0.1 m); rates with 95% Wilson intervals.",
              "- Colliding: selected paths that collide; avoidable: of those, how many had a collision-free "
-             "candidate (with a success: a candidate that is also a success); time: the whole `plan` call.", "",
+             "candidate (with a success: a candidate that is also a success); time: the whole `plan` call, wall "
+             "clock (median, p95) and the process's CPU time (median; less sensitive to other load).", "",
              "| difficulty | scenes | success | collision | colliding | avoidable | avoidable with a success "
-             "| median ms | p95 ms |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "| median ms | p95 ms | median CPU ms |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for g in groups + ["all"]:
         sub = rows if g == "all" else [r for r in rows if r["difficulty"] == g]
         s = _summary(sub)
@@ -206,7 +232,8 @@ def main() -> None:
         lc, hc = wilson(s["coll"], s["n"])
         lines.append(f"| {g} | {s['n']} | {s['succ'] / s['n']:.3f} [{ls:.3f}, {hs:.3f}] "
                      f"| {s['coll'] / s['n']:.3f} [{lc:.3f}, {hc:.3f}] | {s['coll']} | {s['avoidable']} "
-                     f"| {s['avoidable_success']} | {s['median_ms']:.0f} | {s['p95_ms']:.0f} |")
+                     f"| {s['avoidable_success']} | {s['median_ms']:.0f} | {s['p95_ms']:.0f} "
+                     f"| {s['cpu_median_ms']:.0f} |")
     kinds: dict[str, int] = {}
     for r in rows:
         for k in r["hit_kinds"]:
@@ -217,8 +244,8 @@ def main() -> None:
     text = "\n".join(lines) + "\n"
     print(text)
     if args.out:
-        with open(args.out, "w", encoding="utf-8") as f:
-            f.write(text)
+        with open(args.out, "a" if args.append else "w", encoding="utf-8") as f:
+            f.write(("\n" if args.append else "") + text)
 
 
 if __name__ == "__main__":
