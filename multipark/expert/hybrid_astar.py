@@ -33,7 +33,7 @@ K-turns (:mod:`~multipark.expert.turnarounds`), and the search proper, where non
 plans succeeds, has the K-turns in its start tree.
 
 A search's budget is counted in node expansions (both trees together), so that a search gives
-the same result on any machine, however busy; a connection attempt (the Reeds–Shepp shots from
+the same result however busy the machine is; a connection attempt (the Reeds–Shepp shots from
 one node, which take about twice as long as an expansion) is charged ``shot_cost`` expansions,
 so that the budget tracks the work where shots dominate it (tight parallel slots, K-turns). A
 wall-clock deadline is only a safety cap: a search stops with ``reason == "time-out"`` when it
@@ -295,8 +295,10 @@ class HybridAStar:
         Args:
             start, goal: ``(3,)`` poses (the caller checks that both are free).
             profile: the cost weights.
-            budget: node expansions allowed, all trees and tries together (at most
-                ``max_expansions``; ``None``: ``max_expansions``).
+            budget: expansions allowed, all trees and tries together, a connection attempt
+                counted as ``shot_cost`` (at most ``max_expansions``; ``None``: ``max_expansions``).
+                The search stops at the first check past it, so it may use a few more (the
+                shots that seed a tree with slot exits or K-turns are checked after them).
             first_gear: when given, the path leaves the start in this gear (+1 forward,
                 -1 backward): the forward-first and backward-first solutions of one scene.
             deadline: optional safety cap, a ``time.perf_counter()`` value; a search still

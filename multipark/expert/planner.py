@@ -14,10 +14,13 @@ does); the others are the plan's candidates, best first, scored ``best cost / co
 
 The budget of one ``plan`` call is ``max_expansions`` search-node expansions, all searches
 together (a connection attempt is charged as ``SearchConfig.shot_cost`` expansions, see
-:mod:`~multipark.expert.hybrid_astar`), so the same scene gets the same plan on any machine,
-however busy: datasets are reproducible. The default, 6000, takes a few seconds on one core
-where a scene has no solution; a solvable generated scene needs at most about 2000. Wall time
-is only a safety cap (``time_limit``): when it fires, the plan says so
+:mod:`~multipark.expert.hybrid_astar`), so the same scene gets the same plan however busy the
+machine is: datasets are reproducible, byte for byte on one machine (another CPU or library
+version may round differently). The default, 6000, is spent in 3 to 4 s on one core of a Xeon
+where a scene has no solution; on the tuning set (``generate_scenes(..., 20, seed=2024)``
+per difficulty and slot type) the first solution of every solved scene took under 1,700, and
+the further ones get about as many alternatives as the former time shares gave. Wall time is
+only a safety cap (``time_limit``): when it fires, the plan says so
 (``extra["expert"]["time_capped"]``, and the ``error`` of a plan that found nothing), and only
 then can the result depend on the machine.
 """
@@ -108,8 +111,8 @@ class ExpertPlanner:
                 ``config.time_limit`` (30 s). The budget proper is ``max_expansions``.
             profiles: cost profiles, the reference first; override ``config.profiles``.
             config: all other settings.
-            max_expansions: search-node expansions of one ``plan`` call, all searches together;
-                overrides ``config.max_expansions`` (6000).
+            max_expansions: the budget of one ``plan`` call in search expansions, all searches
+                together (module docstring); overrides ``config.max_expansions`` (6000).
         """
         config = config if config is not None else ExpertConfig()
         if time_limit is not None:
