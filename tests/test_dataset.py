@@ -69,6 +69,16 @@ def test_the_same_config_gives_byte_identical_shards(tmp_path):
     assert dataset_stats(tmp_path / "a")["solved"] >= 1
 
 
+def test_scenes_where_the_time_cap_fired_are_counted(tmp_path):
+    cfg = DatasetConfig(scenes=2, seed=3, shard_size=2, difficulty_mix={"normal": 1.0},
+                        type_mix={"perpendicular": 1.0}, expert_time_limit=1e-6)
+    build_dataset(tmp_path / "d", cfg, workers=1, progress=False)
+    s = dataset_stats(tmp_path / "d")
+    assert s["time_capped"] == 2 and s["dropped"] == 2
+    assert list(s["drop_reasons"]) == ["time limit of 1e-06 s reached"]
+    assert "time cap fired for 2 scenes" in summarize(tmp_path / "d")
+
+
 def _write_raw(path, obj) -> None:
     path.write_bytes(gzip.compress(json.dumps(obj).encode()))
 

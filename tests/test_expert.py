@@ -260,7 +260,7 @@ def _plan_record(plan) -> dict:
 @pytest.mark.parametrize("make", [simple_scene, parallel_scene])
 def test_planning_twice_gives_the_same_plan(make):
     a = ExpertPlanner().plan(make())
-    b = ExpertPlanner().plan(make())  # a fresh planner, the same scene
+    b = ExpertPlanner(time_limit=1e6).plan(make())  # a fresh planner, the same scene; a cap that never fires
     assert a.ok and b.ok
     paths_a = [a.path] + [c.path for c in a.candidates]
     paths_b = [b.path] + [c.path for c in b.candidates]
