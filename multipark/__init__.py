@@ -8,7 +8,8 @@ The package is organised by concept:
 - :mod:`multipark.io` — validated scene / plan JSON v1 reading and atomic writing.
 - :mod:`multipark.bev` — bird's-eye-view rasters (OCC, PSD, target, ESDF).
 - :mod:`multipark.collision` — exact (shapely) and fast (grid) collision checking.
-- :mod:`multipark.metrics` — the paper's metrics and path validity checks.
+- :mod:`multipark.checks` — kinematic path validity and cover rate (the expert's and the metrics' checks).
+- :mod:`multipark.metrics` — the paper's metrics.
 - :mod:`multipark.viz` — pictures of scenes and plans.
 - :mod:`multipark.cli` — the ``multipark`` command line.
 """

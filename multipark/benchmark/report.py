@@ -174,7 +174,7 @@ def render(*, command: str, spec: BenchmarkSpec, runs: list[Run], layout: Layout
                 else f"{p.decoding} decoding, top_k {p.top_k} ({2 * p.top_k} first-segment branches per scene)")
     lines += ["", f"Planning: the learned planners with {decoding}, "
                   f"candidate selection {p.selection or 'as the planner defaults'}; the expert with "
-                  f"{spec.expert.time_limit:g} s per scene."]
+                  f"{spec.expert.max_expansions} search expansions per scene (a {spec.expert.time_limit:g} s cap)."]
     lines += ["", "## Tables", ""]
     for t in tables.values():
         if t.complete:

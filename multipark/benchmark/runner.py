@@ -27,7 +27,7 @@ from multipark.io.errors import InputError
 def plan_settings(spec: BenchmarkSpec, run: str) -> dict:
     """The planner settings a plan file of ``run`` must have been made with (kept in the file)."""
     if run == EXPERT:
-        return {"time_limit": spec.expert.time_limit}
+        return {"time_limit": spec.expert.time_limit, "max_expansions": spec.expert.max_expansions}
     settings = {"top_k": spec.planner.top_k, "selection": spec.planner.selection}
     if spec.planner.decoding != "rollout":  # plan files of the rollout predate this setting
         settings["decoding"] = spec.planner.decoding
@@ -158,7 +158,7 @@ class Runner:
         for es in sets.values():
             if not plans_fresh(self.layout, self.spec, EXPERT, es):
                 sys.stdout.write(f"benchmark: expert on {es.name} ({len(es.scenes)} scenes)\n")
-                plans = plan_scenes(ExpertPlanner(time_limit=e.time_limit), es.scenes, workers=e.workers,
+                plans = plan_scenes(ExpertPlanner(time_limit=e.time_limit, max_expansions=e.max_expansions), es.scenes, workers=e.workers,
                                     progress=self.progress, desc=f"expert/{es.name}")
                 self._write_plans(EXPERT, es, EXPERT, plans, {})
             self._score(EXPERT, es)

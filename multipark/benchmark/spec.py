@@ -85,12 +85,13 @@ class PlannerSpec:
 class ExpertSpec:
     """The expert planner's settings (as ``multipark expert``)."""
 
-    time_limit: float = 5.0  # seconds per scene
+    max_expansions: int = 6000  # search budget per scene (node expansions): reproducible plans
+    time_limit: float = 30.0  # safety cap in seconds per scene (reported in a plan when it fires)
     workers: int = 2  # processes
 
     def __post_init__(self) -> None:
-        if not self.time_limit > 0 or self.workers < 1:
-            raise ValueError("time_limit must be positive and workers >= 1")
+        if not self.time_limit > 0 or self.workers < 1 or not self.max_expansions > 0:
+            raise ValueError("time_limit and max_expansions must be positive and workers >= 1")
 
 
 @dataclass

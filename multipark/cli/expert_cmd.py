@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import sys
 
-from multipark.cli.args import positive_float, positive_int
+from multipark.cli.args import int_within, positive_float, positive_int
+from multipark.expert.planner import ExpertConfig
 from multipark.io.atomic import check_writable
+
+MAX_EXPANSIONS = 1_000_000  # = multipark.dataset.config's bound on expert_max_expansions
 
 
 def add_parser(sub) -> None:
@@ -17,8 +20,12 @@ def add_parser(sub) -> None:
     p.add_argument("scenes", help="scene file (.json)")
     p.add_argument("--out", required=True, help="plan file to write (.json)")
     p.add_argument("--workers", type=positive_int, default=1, help="parallel processes (default: 1)")
-    p.add_argument("--time-limit", type=positive_float, default=5.0,
-                   help="seconds per scene, all solutions together (default: 5)")
+    p.add_argument("--max-expansions", type=int_within(1, MAX_EXPANSIONS), default=ExpertConfig.max_expansions,
+                   help="search budget per scene, all solutions together, in node expansions: the same scene "
+                        f"always gets the same plan (default: {ExpertConfig.max_expansions})")
+    p.add_argument("--time-limit", type=positive_float, default=ExpertConfig.time_limit,
+                   help="safety cap on the seconds per scene; a plan cut by it says so and is no longer "
+                        f"reproducible (default: {ExpertConfig.time_limit:g})")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(run=run)
 
@@ -32,7 +39,7 @@ def run(args) -> int:
 
     check_writable(args.out)
     scenes = read_scenes(args.scenes, require_scenes=True)
-    plans = plan_scenes(ExpertPlanner(time_limit=args.time_limit), scenes, args.workers, not args.no_progress)
+    plans = plan_scenes(ExpertPlanner(time_limit=args.time_limit, max_expansions=args.max_expansions), scenes, args.workers, not args.no_progress)
     write_plans(args.out, PlanFile(planner="expert", plans=plans))
     ok = sum(p.ok for p in plans)
     sys.stdout.write(f"planned {ok}/{len(plans)} scenes; wrote {args.out}\n")

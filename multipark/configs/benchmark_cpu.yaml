@@ -29,7 +29,8 @@ planner:
   selection: null          # LearnedPlanner's candidate selection; null: its default
   decoding: rollout        # the paper's rollout, which every method has (`multipark plan` defaults to beam decoding)
 expert:
-  time_limit: 5.0          # as `multipark expert`'s default
+  max_expansions: 6000     # as `multipark expert`'s default: the search budget per scene
+  time_limit: 30.0         # the safety cap, as `multipark expert`'s default
   workers: 2
 timing:
   scenes: 20               # Table II: the first 20 scenes of each suite (60), batch 1, one thread
