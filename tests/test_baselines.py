@@ -15,8 +15,8 @@ from multipark.model import LossConfig, build_anchors, build_criterion, build_mo
 from multipark.model.baselines.coord_tokens import CoordTokenizer
 from multipark.model.baselines.waypoint_path import gt_path, points_to_chunks
 from multipark.model.config import METHODS
-from multipark.planner.learned import LearnedPlanner
 from multipark.model.load import load_model
+from multipark.planner.learned import LearnedPlanner
 from multipark.training import NoiseConfig, SyntheticParkingDataset, TrainConfig, load_config, train
 from multipark.training.collate import collate
 from multipark.training.step import compute_losses, train_step
@@ -156,12 +156,13 @@ def test_trained_checkpoint_plans_with_its_kind(tmp_path, capsys):
                  "--method", "parkinge2e", "--no-progress"]) == 0
     assert json.loads(out.read_text())["planner"] == "parkinge2e"
     with pytest.raises(InputError, match="holds a parkinge2e model"):
-        from multipark.cli import plan_cmd
         import argparse
+
+        from multipark.cli import plan_cmd
         plan_cmd.run(argparse.Namespace(scenes=str(tmp_path / "s.json"), out=str(out), checkpoint=str(final),
                                         method="multipark", top_k=1, selection="safety", threads=1,
                                         no_progress=True, decoding="auto", beam_width=16, beam_branch=4,
-                                        beam_segments=12))
+                                        beam_segments=12, clear_first=False))
     assert json.loads(out.read_text())["decoding"] == "rollout"  # auto: a baseline decodes its own way
     capsys.readouterr()
     code = main(["plan", str(tmp_path / "s.json"), "--out", str(out), "--checkpoint", str(final), "--decoding", "beam"])

@@ -235,8 +235,7 @@ def test_a_run_folder_from_another_config_is_refused(root, capsys):
 
 def test_a_recorded_config_matches_up_to_new_fields_left_at_their_default():
     from multipark.benchmark.runs import same_config
-    from multipark.training.config import resolve_config
-    from multipark.training.config import load_config
+    from multipark.training.config import load_config, resolve_config
 
     cfg = load_config(resolve_config("goalstatus_cpu"))
     cfg.noise.psd_drop_prob = 0.0  # as the packaged benchmark spec sets it for every run

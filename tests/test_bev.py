@@ -9,8 +9,17 @@ import pytest
 import shapely
 from scipy.ndimage import binary_dilation, binary_erosion
 
-from multipark.bev import (BEVConfig, BEVExtentWarning, Grid, bilinear, draw_outlines, fill_polygons,
-                           render_bev, signed_distance, touch_polygons)
+from multipark.bev import (
+    BEVConfig,
+    BEVExtentWarning,
+    Grid,
+    bilinear,
+    draw_outlines,
+    fill_polygons,
+    render_bev,
+    signed_distance,
+    touch_polygons,
+)
 from multipark.geometry.se2 import transform_points
 from multipark.scenes.model import Obstacle, Scene, Slot, Target
 from tests.helpers import box, simple_scene
@@ -211,3 +220,35 @@ def test_psd_holds_target_outline_without_slots_and_warns_outside_extent():
     moved = render_bev(scene, pose=np.array([5.0, 3.0, 0.0]))
     i, j = np.argwhere(moved["target"] > 0).mean(axis=0)
     assert abs(i - 99.5) < 1.0 and abs(j - 79.5) < 1.0  # the slot is centred on the ego
+
+
+def test_cover_fill_marks_every_cell_a_polygon_touches():
+    """The 'cover' OCC fill is conservative: no cell that an obstacle touches is left free."""
+    import shapely
+
+    from multipark.bev.config import BEVConfig
+    from multipark.bev.grid import Grid
+    from multipark.bev.raster import cover_polygons, fill_polygons
+
+    rng = np.random.default_rng(3)
+    grid = Grid.ego(BEVConfig(), np.zeros(3))
+    centres = grid.local_centres()
+    r = 0.5 * grid.resolution
+    missed_by_centre_fill = 0
+    for _ in range(40):
+        c = rng.uniform(-4, 4, 2)
+        w, h = rng.uniform(0.05, 1.5, 2)
+        a = rng.uniform(0, np.pi)
+        rot = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+        poly = (np.array([[-w, -h], [w, -h], [w, h], [-w, h]]) / 2) @ rot.T + c
+        cover = cover_polygons(grid, [poly], local=True)
+        centre = fill_polygons(grid, [poly], local=True)
+        assert (cover >= centre).all()
+        shape = shapely.Polygon(poly)
+        near = np.argwhere(np.abs(centres - c).max(-1) < 2.0)
+        boxes = shapely.box(centres[near[:, 0], near[:, 1], 0] - r, centres[near[:, 0], near[:, 1], 1] - r,
+                            centres[near[:, 0], near[:, 1], 0] + r, centres[near[:, 0], near[:, 1], 1] + r)
+        touched = shapely.intersects(boxes, shape) & ~shapely.touches(boxes, shape)
+        assert cover[near[touched, 0], near[touched, 1]].all()
+        missed_by_centre_fill += int((~centre[near[touched, 0], near[touched, 1]]).sum())
+    assert missed_by_centre_fill > 0  # the centre fill does leave touched cells free

@@ -6,8 +6,17 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from multipark.geometry import (bicycle_step, compose, exact_arc, integrate_chunk, integrate_chunk_torch, inverse,
-                                relative, transform_points, wrap_angle)
+from multipark.geometry import (
+    bicycle_step,
+    compose,
+    exact_arc,
+    integrate_chunk,
+    integrate_chunk_torch,
+    inverse,
+    relative,
+    transform_points,
+    wrap_angle,
+)
 from multipark.geometry.se2 import to_frame
 from multipark.vehicle import DEFAULT_VEHICLE, Vehicle
 

@@ -14,7 +14,6 @@ import sys
 from pathlib import Path
 
 import torch
-from multipark.planner.run import plan_scenes
 
 from multipark.benchmark.eval_sets import EvalSet
 from multipark.benchmark.layout import Layout, is_newer
@@ -22,6 +21,7 @@ from multipark.benchmark.runs import Run, check_run_folder, run_folder_record
 from multipark.benchmark.spec import EXPERT, BenchmarkSpec
 from multipark.io.atomic import check_folder_writable, read_json, write_json_atomic
 from multipark.io.errors import InputError
+from multipark.planner.run import plan_scenes
 
 
 def plan_settings(spec: BenchmarkSpec, run: str) -> dict:

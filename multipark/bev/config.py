@@ -6,6 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+OCC_FILLS = ("centre", "cover")
+
 
 @dataclass(frozen=True)
 class BEVConfig:
@@ -22,6 +24,11 @@ class BEVConfig:
     y_min: float = -16.0  # [m], right of the ego
     y_max: float = 16.0  # [m], left of the ego
     resolution: float = 0.2  # [m / pixel]
+    occ_fill: str = "centre"  # OCC cells: "centre" (centre inside an obstacle) or "cover" (any part touched)
+
+    def __post_init__(self) -> None:
+        if self.occ_fill not in OCC_FILLS:
+            raise ValueError(f"occ_fill must be one of {OCC_FILLS}, got {self.occ_fill!r}")
 
     @property
     def shape(self) -> tuple[int, int]:

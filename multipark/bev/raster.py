@@ -154,6 +154,26 @@ def touch_polygons(grid: Grid, polygons: Sequence[np.ndarray], local: bool = Fal
     return out
 
 
+def cover_polygons(grid: Grid, polygons: Sequence[np.ndarray], local: bool = False) -> np.ndarray:
+    """Every cell that any part of a polygon touches (a superset: the occupancy a conservative
+    perception stack reports).
+
+    A cell that meets a polygon either lies inside it (its centre is, so the centre fill marks
+    it) or holds a point of its outline, and then its centre is within half a cell diagonal of
+    that outline: the outline drawn ``√2`` cells wide (plus a hair for centres on the border)
+    marks it. Cells merely near a corner may be marked too, never fewer than those touched.
+
+    Args:
+        grid: the raster.
+        polygons: rings ``(K, 2)``, world coordinates (grid-frame coordinates when ``local``).
+
+    Returns:
+        ``(H, W)`` bool.
+    """
+    width = (np.sqrt(2.0) + 1e-3) * grid.resolution
+    return fill_polygons(grid, polygons, local) | draw_outlines(grid, polygons, width, local)
+
+
 # ---------------------------------------------------------------------------- distance fields
 def signed_distance(occupied: np.ndarray, resolution: float) -> np.ndarray:
     """Euclidean signed distance field of an occupancy raster.
@@ -241,7 +261,8 @@ def render_bev(scene: Scene, pose=None, config: BEVConfig = BEVConfig(), with_es
         psd_width: width of the drawn slot markings [m].
 
     Returns:
-        float32 ``(H, W)`` arrays: ``"occ"`` obstacle occupancy (0/1), ``"psd"`` all slot
+        float32 ``(H, W)`` arrays: ``"occ"`` obstacle occupancy (0/1; ``config.occ_fill`` says which
+        cells count: :func:`fill_polygons` or :func:`cover_polygons`), ``"psd"`` all slot
         outlines plus the target slot's outline (0/1), ``"target"`` the filled target slot
         (0/1) and, with ``with_esdf``, ``"esdf"`` the signed distance to obstacles [m].
 
@@ -254,7 +275,8 @@ def render_bev(scene: Scene, pose=None, config: BEVConfig = BEVConfig(), with_es
         warnings.warn(f"scene {scene.id}: the target slot reaches outside the BEV extent "
                       f"x [{config.x_min}, {config.x_max}] m, y [{config.y_min}, {config.y_max}] m",
                       BEVExtentWarning, stacklevel=2)
-    occ = fill_polygons(grid, scene.obstacle_polygons())
+    fill = cover_polygons if config.occ_fill == "cover" else fill_polygons
+    occ = fill(grid, scene.obstacle_polygons())
     psd = draw_outlines(grid, [s.corners for s in scene.slots] + [target], psd_width)
     out = {
         "occ": occ.astype(np.float32),

@@ -61,8 +61,8 @@ def command_line(args) -> str:
 def run(args) -> int:
     from multipark.benchmark.pipeline import Options, run_benchmark
     from multipark.benchmark.spec import load_spec
-    from multipark.training.config import resolve_config
     from multipark.io.atomic import check_folder_writable, check_writable
+    from multipark.training.config import resolve_config
 
     spec = load_spec(resolve_config(args.config))
     check_folder_writable(args.out)

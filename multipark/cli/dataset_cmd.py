@@ -5,9 +5,9 @@ from __future__ import annotations
 import sys
 
 from multipark.cli.args import int_within, nonneg_int, positive_int
+from multipark.io.errors import InputError
 
 MAX_DATASET_SCENES = 1_000_000  # = multipark.dataset.config's bound
-from multipark.io.errors import InputError
 
 
 def _shard_range(text: str) -> tuple[int, int]:

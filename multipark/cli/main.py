@@ -5,8 +5,18 @@ from __future__ import annotations
 import sys
 import warnings
 
-from multipark.cli import (benchmark_cmd, dataset_cmd, demo_cmd, evaluate_cmd, expert_cmd, plan_cmd, scenes_cmd,
-                           show_cmd, suites_cmd, train_cmd)
+from multipark.cli import (
+    benchmark_cmd,
+    dataset_cmd,
+    demo_cmd,
+    evaluate_cmd,
+    expert_cmd,
+    plan_cmd,
+    scenes_cmd,
+    show_cmd,
+    suites_cmd,
+    train_cmd,
+)
 from multipark.cli.args import OneLineParser
 from multipark.io.errors import InputError
 

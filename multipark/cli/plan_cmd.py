@@ -9,7 +9,7 @@ from multipark.io.atomic import check_writable
 from multipark.io.errors import InputError
 from multipark.planner.beam import BeamConfig, BeamError
 from multipark.planner.learned import MAX_TOP_K
-from multipark.planner.selection import SELECTIONS
+from multipark.planner.selection import SELECTIONS, SelectionConfig
 
 METHODS = ("multipark", "goalstatus", "onlyreg", "parkinge2e", "parkingmlp", "transfuser",
            "transparking")  # = multipark.model.config.METHODS
@@ -33,8 +33,12 @@ def add_parser(sub) -> None:
                    help="first-segment branches per gear; 2·K candidates per scene with the rollout (default: 4)")
     p.add_argument("--selection", choices=SELECTIONS, default="safety",
                    help="how the path is chosen among the candidates: 'safety' ranks them on the OCC raster "
-                        "the network saw (collision-free, then ending at the target, then score); 'score' "
+                        "the network saw (safe, then ending at the target, then a cell clear, then score); 'score' "
                         "takes the network's best-scoring chain (default: safety)")
+    p.add_argument("--clear-first", action="store_true",
+                   help="with --selection safety: rank (and prune the beam) by a one-cell margin before anything "
+                        "else, so a path kept a cell away from every occupied cell beats one that parks closer "
+                        "(fewer avoidable grazes, fewer parked scenes; docs/benchmarks/selection.md)")
     p.add_argument("--decoding", choices=("auto", "beam", "rollout"), default="auto",
                    help="how candidates are decoded: 'beam' tries several queries at every segment and keeps "
                         "the chains that stay clear of the OCC raster (MultiPark-type models only); 'rollout' is "
@@ -68,7 +72,7 @@ def run(args) -> int:
     beam = BeamConfig(width=args.beam_width, branch=args.beam_branch, max_segments=args.beam_segments)
     try:  # InputError: not a usable checkpoint
         planner = LearnedPlanner(ckpt, top_k=args.top_k, selection=args.selection, decoding=args.decoding,
-                                 beam_config=beam)
+                                 beam_config=beam, selection_config=SelectionConfig(clear_first=args.clear_first))
     except FileNotFoundError:
         raise InputError("no such checkpoint", file=str(ckpt)) from None
     except BeamError as e:  # beam decoding of a model without segment queries, or beam sizes out of range
@@ -82,7 +86,7 @@ def run(args) -> int:
                              scene=s.id, field="vehicle")
     plans = plan_scenes(planner, scenes, progress=not args.no_progress, desc="plan")
     settings = {"checkpoint": str(ckpt), "top_k": args.top_k, "selection": args.selection,
-                "decoding": planner.decoding}
+                "decoding": planner.decoding, **({"clear_first": True} if args.clear_first else {})}
     if planner.decoding == "beam":
         settings["beam"] = {"width": beam.width, "branch": beam.branch, "max_segments": beam.max_segments}
     write_plans(args.out, PlanFile(planner=planner.name, plans=plans, extra=settings))

@@ -5,10 +5,9 @@ from __future__ import annotations
 import sys
 
 from multipark.cli.args import int_within, nonneg_int
-
-MAX_SCENES = 100_000  # scenes in one file (about 200 MB of JSON)
 from multipark.io.atomic import check_writable
 
+MAX_SCENES = 100_000  # scenes in one file (about 200 MB of JSON)
 
 DIFFICULTY_CHOICES = ("normal", "complex", "extreme")
 TYPE_CHOICES = ("perpendicular", "parallel", "angled", "mixed")

@@ -78,4 +78,4 @@ def bev_config_of(model_config) -> BEVConfig:
     m = model_config
     return BEVConfig(x_min=m.bev_x_max - m.bev_height * m.bev_resolution, x_max=m.bev_x_max,
                      y_min=m.bev_y_max - m.bev_width * m.bev_resolution, y_max=m.bev_y_max,
-                     resolution=m.bev_resolution)
+                     resolution=m.bev_resolution, occ_fill=getattr(m, "occ_fill", "centre"))

@@ -27,6 +27,7 @@ class ModelConfig:
     in_channels: int = 3  # input channels [occ, psd, target]
     use_occ: bool = True  # False zeroes the OCC input channel (ablation "w/o OCC")
     use_psd: bool = True  # False zeroes the PSD input channel (ablation "w/o PSD")
+    occ_fill: str = "centre"  # OCC raster cells: "centre" (centre inside an obstacle) or "cover" (any part touched)
     # --- BEV encoder
     encoder_channels: tuple[int, ...] = (16, 32, 64)  # one stride-2 residual stage each: 3 stages -> tokens at 1/8
     # --- transformer decoder
@@ -69,6 +70,8 @@ class ModelConfig:
             raise ValueError(f"kappa_max must be positive, got {self.kappa_max}")
         if not self.encoder_channels:
             raise ValueError("encoder_channels must name at least one stage")
+        if self.occ_fill not in ("centre", "cover"):
+            raise ValueError(f"occ_fill must be 'centre' or 'cover', got {self.occ_fill!r}")
         if self.kind not in MODEL_KINDS:
             raise ValueError(f"model kind must be one of {MODEL_KINDS}, got {self.kind!r}")
         if self.kind == "onlyreg" and self.n_lon * self.n_lat != 1:
@@ -102,7 +105,7 @@ class ModelConfig:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> "ModelConfig":
+    def from_dict(cls, d: dict) -> ModelConfig:
         from multipark.io.config_check import build_known
 
         return build_known(cls, d, "model")

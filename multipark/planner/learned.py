@@ -14,7 +14,8 @@ from multipark.bev.raster import BEVExtentWarning
 from multipark.data.features import bev_config_of, build_features
 from multipark.geometry.se2 import compose
 from multipark.model.load import load_model
-from multipark.plan import Candidate, Path as PlanPath, Plan, Segment
+from multipark.plan import Candidate, Plan, Segment
+from multipark.plan import Path as PlanPath
 from multipark.planner.beam import BeamConfig, BeamDecoder, supports_beam
 from multipark.planner.selection import SELECTIONS, CandidateSelector, SelectionConfig
 from multipark.planner.start_check import same_vehicle, start_overlaps, vehicle_text
@@ -39,7 +40,10 @@ class LearnedPlanner:
 
     - ``"safety"`` (default; the paper's onboard step): candidates ranked by
       :class:`~multipark.planner.selection.CandidateSelector` on the OCC raster the network saw —
-      collision-free first, then those that end at the target, then the model's score;
+      safe (the footprint, at every pose of the path densified to 0.1 m, touches no occupied
+      cell), then those that end at the target, then clear (the footprint grown by one cell
+      touches none), then the endpoint miss, then the model's score (``clear_first`` in the
+      selection config puts clear before everything);
     - ``"score"``: the network's own order (its highest-scoring chain), nothing checked.
 
     The other candidates follow in the same order.

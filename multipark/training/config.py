@@ -10,10 +10,10 @@ import yaml
 from multipark.io.config_check import check_types, yaml_error_text
 from multipark.io.errors import InputError
 from multipark.model.config import ModelConfig, check_model_values
-from multipark.training.data_spec import DataSpec
-from multipark.model.loss_config import LossConfig
-from multipark.training.perception_noise import NoiseConfig
 from multipark.model.load import vehicle_of
+from multipark.model.loss_config import LossConfig
+from multipark.training.data_spec import DataSpec
+from multipark.training.perception_noise import NoiseConfig
 from multipark.vehicle import Vehicle
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
@@ -109,7 +109,7 @@ class TrainConfig:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> "TrainConfig":
+    def from_dict(cls, d: dict) -> TrainConfig:
         """A config from a mapping (YAML, checkpoint); unknown fields and values of the wrong type are refused."""
         if not isinstance(d, dict):
             raise ValueError(f"train config: expected a mapping, got {type(d).__name__}")

@@ -37,7 +37,7 @@ class DataSpec:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> "DataSpec":
+    def from_dict(cls, d: dict) -> DataSpec:
         unknown = sorted(set(d) - {f.name for f in fields(cls)})
         if unknown:
             raise ValueError(f"data: unknown field(s) {', '.join(unknown)}")

@@ -59,7 +59,7 @@ class NoiseConfig:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "NoiseConfig":
+    def from_dict(cls, d: dict) -> NoiseConfig:
         from multipark.io.config_check import build_known
 
         return build_known(cls, d, "noise")

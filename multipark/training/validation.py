@@ -21,7 +21,7 @@ the ego frame of each planning start: ``index`` ``(N,)`` dataset indices, ``targ
 from __future__ import annotations
 
 import math
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 import torch
