@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
-import pathlib
 import pickle
 import time
 
@@ -24,9 +22,8 @@ from multipark.expert.smoothing import SegmentSmoother, max_window_curvature, re
 from multipark.plan import Path
 from multipark.scenes.model import Obstacle, Scene, Slot, Target
 from multipark.vehicle import DEFAULT_VEHICLE
-from tests.helpers import box, simple_scene
+from tests.helpers import box, dlp_file, simple_scene
 
-DLP = pathlib.Path(__file__).resolve().parents[2] / "shared" / "data" / "dlp_dev.json"  # beside the repository
 
 
 def parallel_scene() -> Scene:
@@ -316,12 +313,9 @@ def test_generated_scenes():
 
 
 def test_dlp_scene():
-    if not DLP.exists():
-        if os.environ.get("CI"):
-            pytest.fail(f"the DLP scenes are missing: {DLP} (CI must provide them)")
-        pytest.skip(f"DLP scenes not present ({DLP})")
     from multipark.io import read_scenes
-    scene = read_scenes(DLP)[0]
+
+    scene = read_scenes(dlp_file())[0]
     plan = ExpertPlanner(time_limit=5.0).plan(scene)
     assert plan.ok, plan.error
     _valid_and_free(plan.path, scene)
