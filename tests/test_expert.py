@@ -25,7 +25,6 @@ from multipark.vehicle import DEFAULT_VEHICLE
 from tests.helpers import box, dlp_file, simple_scene
 
 
-
 def parallel_scene() -> Scene:
     """A 6.4 m parallel slot between two parked cars along a curb, aisle above."""
     target = np.array([-1.4, -1.25, 0.0])  # footprint centre at (0, -1.25)
