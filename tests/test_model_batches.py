@@ -114,3 +114,55 @@ def test_targets_mark_real_segments_and_the_pad_slot():
     tj = build_targets(b, build_anchors(cfg), stop_jitter=(0.2, 0.05), generator=torch.Generator().manual_seed(0))
     assert torch.equal(tj.starts[t.real], t.starts[t.real])
     assert not torch.allclose(tj.starts[0, 1], t.starts[0, 1])
+
+
+def test_trimmed_segments_give_the_same_losses():
+    """Cutting the segment axis after the last needed context changes no loss term."""
+    from multipark.model.build import build_anchors, build_criterion, build_model
+    from multipark.model.loss_config import LossConfig
+    from multipark.training.step import SEGMENT_KEYS, compute_losses, trim_segments
+
+    cfg = tiny_config(dropout=0.0, n_segments=6)
+    torch.manual_seed(0)
+    model = build_model(cfg).eval()
+    batch = synthetic_batch(cfg, 4)
+    n = (batch["gt_gear"] != 0).sum(1)
+    assert int(n.max()) + 1 < batch["gt_gear"].shape[1], "the batch must leave contexts to cut"
+    trimmed = trim_segments(batch)
+    assert all(trimmed[k].shape[1] == int(n.max()) + 1 for k in SEGMENT_KEYS)
+    crit, anchors = build_criterion(LossConfig(rollout_top_k=2), cfg), build_anchors(cfg)
+    for stage in (1, 2):
+        _, full = _losses_untrimmed(model, crit, anchors, batch, stage)
+        _, cut = compute_losses(model, crit, anchors, batch, stage)
+        assert full.keys() == cut.keys()
+        for k in full:
+            assert torch.allclose(full[k], cut[k], atol=1e-6), (stage, k)
+
+
+def _losses_untrimmed(model, crit, anchors, batch, stage):
+    """compute_losses without the trim (the reference)."""
+    from multipark.model.targets import build_targets
+
+    targets = build_targets(batch, anchors)
+    top_k = min(crit.cfg.rollout_top_k, anchors.pad_index) if crit.use_outcome(stage) else 0
+    out = model(batch["bev"], batch["target_pose"], targets.starts, rollout_top_k=top_k,
+                rollout_include=targets.first_include if top_k else None)
+    losses = crit(out, batch, targets, stage)
+    return crit.total(losses, stage), losses
+
+
+def test_bf16_encoder_returns_float32_close_to_float32():
+    import dataclasses
+
+    from multipark.model.build import build_model
+
+    cfg = tiny_config()
+    torch.manual_seed(0)
+    fp32 = build_model(cfg).eval()
+    bf16 = build_model(dataclasses.replace(cfg, encoder_bf16=True)).eval()
+    bf16.load_state_dict(fp32.state_dict())
+    b = synthetic_batch(cfg, 2)
+    a, c = fp32.encode(b["bev"], b["target_pose"]), bf16.encode(b["bev"], b["target_pose"])
+    for k in ("memory", "occ_logits", "psd_logits"):
+        assert c[k].dtype == torch.float32
+        assert torch.allclose(a[k], c[k], atol=0.1, rtol=0.05), k

@@ -15,6 +15,7 @@ after IPM replace the rasters, the same heads keep the perception explainable (p
 
 from __future__ import annotations
 
+import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
@@ -67,6 +68,7 @@ class BEVEncoder(nn.Module):
         self.stages = nn.ModuleList(ConvStage(a, b) for a, b in zip(chans[:-1], chans[1:]))
         self.occ_head = HeatmapHead(chans[-1], config.stride)
         self.psd_head = HeatmapHead(chans[-1], config.stride)
+        self.bf16 = config.encoder_bf16
 
     def forward(self, bev: Tensor) -> dict[str, Tensor]:
         """Encode rasters.
@@ -78,7 +80,9 @@ class BEVEncoder(nn.Module):
             ``features`` ``(B, C, h, w)``, ``occ_logits`` and ``psd_logits`` ``(B, H, W)``.
         """
         h, w = bev.shape[-2:]
-        x = bev
-        for stage in self.stages:
-            x = stage(x)
-        return {"features": x, "occ_logits": self.occ_head(x, h, w), "psd_logits": self.psd_head(x, h, w)}
+        with torch.autocast(device_type=bev.device.type, dtype=torch.bfloat16, enabled=self.bf16):
+            x = bev
+            for stage in self.stages:
+                x = stage(x)
+            out = {"features": x, "occ_logits": self.occ_head(x, h, w), "psd_logits": self.psd_head(x, h, w)}
+        return {k: v.float() for k, v in out.items()}  # the decoder and the losses stay in float32

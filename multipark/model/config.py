@@ -27,6 +27,7 @@ class ModelConfig:
     in_channels: int = 3  # input channels [occ, psd, target]
     use_occ: bool = True  # False zeroes the OCC input channel (ablation "w/o OCC")
     use_psd: bool = True  # False zeroes the PSD input channel (ablation "w/o PSD")
+    encoder_bf16: bool = False  # run the convolutional BEV encoder under bfloat16 autocast (oneDNN/AMX on CPU)
     occ_fill: str = "centre"  # OCC raster cells: "centre" (centre inside an obstacle) or "cover" (any part touched)
     # --- BEV encoder
     encoder_channels: tuple[int, ...] = (16, 32, 64)  # one stride-2 residual stage each: 3 stages -> tokens at 1/8

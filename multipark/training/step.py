@@ -9,6 +9,24 @@ from multipark.model.anchors import AnchorSet
 from multipark.model.criterion import MultiParkCriterion
 from multipark.model.targets import build_targets
 
+SEGMENT_KEYS = ("gt_gear", "gt_ds", "gt_kappa", "gt_start", "gt_waypoints")  # batch fields with a segment axis
+
+
+def trim_segments(batch: dict) -> dict:
+    """The batch with its segment axis cut after the last context any sample needs.
+
+    Teacher forcing decodes a context per GT segment plus the one after the last (the pad slot,
+    :mod:`multipark.model.targets`); later contexts are neither decoded usefully nor supervised.
+    Cutting them (to ``max(segments) + 1`` over the batch, at most ``N_s``) leaves every loss
+    term exactly as it was and skips their decoding: most paths have two or three segments of
+    the ``N_s`` the data allows.
+    """
+    gear = batch["gt_gear"]
+    keep = min(gear.shape[1], int((gear != 0).sum(1).max()) + 1)
+    if keep == gear.shape[1]:
+        return batch
+    return {k: (v[:, :keep] if k in SEGMENT_KEYS else v) for k, v in batch.items()}
+
 
 def compute_losses(model: nn.Module, criterion: MultiParkCriterion, anchors: AnchorSet, batch: dict,
                    stage: int, jitter: bool = False) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
@@ -33,6 +51,7 @@ def compute_losses(model: nn.Module, criterion: MultiParkCriterion, anchors: Anc
         losses = criterion(outputs, batch, stage=stage)
         return criterion.total(losses, stage), losses
     cfg = criterion.cfg
+    batch = trim_segments(batch)
     targets = build_targets(batch, anchors, (cfg.stop_jitter_pos, cfg.stop_jitter_yaw) if jitter else (0.0, 0.0))
     top_k = min(cfg.rollout_top_k, anchors.pad_index) if criterion.use_outcome(stage) else 0
     outputs = model(batch["bev"], batch["target_pose"], targets.starts, rollout_top_k=top_k,
