@@ -63,7 +63,6 @@ def run(args) -> int:
     from multipark.plan import PlanFile
     from multipark.planner.learned import DEFAULT_CHECKPOINT, LearnedPlanner
     from multipark.planner.run import plan_scenes
-    from multipark.planner.start_check import same_vehicle, vehicle_text
 
     check_writable(args.out)
     scenes = read_scenes(args.scenes, require_scenes=True)
@@ -80,10 +79,9 @@ def run(args) -> int:
     if args.method is not None and args.method != planner.name:
         raise InputError(f"the checkpoint holds a {planner.name} model, not {args.method}", file=str(ckpt))
     for s in scenes:
-        if not same_vehicle(s.vehicle, planner.vehicle):
-            raise InputError(f"the scene is for another vehicle ({vehicle_text(s.vehicle)}) than the checkpoint "
-                             f"{ckpt} was trained for ({vehicle_text(planner.vehicle)})", file=args.scenes,
-                             scene=s.id, field="vehicle")
+        why = planner.vehicle_problem(s)
+        if why is not None:
+            raise InputError(f"{why}; checkpoint {ckpt}", file=args.scenes, scene=s.id, field="vehicle")
     plans = plan_scenes(planner, scenes, progress=not args.no_progress, desc="plan")
     settings = {"checkpoint": str(ckpt), "top_k": args.top_k, "selection": args.selection,
                 "decoding": planner.decoding, **({"clear_first": True} if args.clear_first else {})}

@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from shapely.errors import ShapelyError
 
+from multipark.checks.pose_in_scene import pose_problem
 from multipark.collision.exact import ExactCollisionChecker
 from multipark.collision.grid import GridCollisionChecker
 from multipark.expert.costs import DEFAULT_PROFILES, CostProfile
@@ -170,14 +171,9 @@ class ExpertPlanner:
     def _scene_error(scene: Scene) -> str | None:
         """Why ``scene`` cannot be planned at all, or ``None``."""
         for name, pose in (("start", scene.start), ("target", scene.target.pose)):
-            p = np.asarray(pose, dtype=float)
-            if p.shape != (3,) or not np.isfinite(p).all():
-                return f"bad scene: {name} pose is not a finite [x, y, yaw]"
-            xmin, ymin, xmax, ymax = np.asarray(scene.bounds, dtype=float)
-            corners = scene.vehicle.footprint(p)
-            if (corners[:, 0] < xmin).any() or (corners[:, 0] > xmax).any() or \
-                    (corners[:, 1] < ymin).any() or (corners[:, 1] > ymax).any():
-                return f"{name} footprint leaves the scene bounds"
+            why = pose_problem(pose, scene.bounds, scene.vehicle, name)
+            if why is not None:
+                return why
         return None
 
     def _solve(self, scene: Scene, run: _Run) -> tuple[list[_Solution], str | None]:

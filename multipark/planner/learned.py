@@ -11,6 +11,7 @@ import numpy as np
 import torch
 
 from multipark.bev.raster import BEVExtentWarning
+from multipark.checks.pose_in_scene import pose_problem
 from multipark.data.features import bev_config_of, build_features
 from multipark.geometry.se2 import compose
 from multipark.model.load import load_model
@@ -128,26 +129,22 @@ class LearnedPlanner:
         out = self.model.generate(bev, target, top_k=self.top_k)
         return [self._order([c for c in rollout_paths(out, b) if c.path.segments], f) for b, f in enumerate(feats)]
 
+    def vehicle_problem(self, scene: Scene) -> str | None:
+        """Why ``scene``'s vehicle is not the one the network was trained for, or ``None``."""
+        if same_vehicle(scene.vehicle, self.vehicle):
+            return None
+        return (f"the scene's vehicle ({vehicle_text(scene.vehicle)}) is not the one the checkpoint was trained "
+                f"for ({vehicle_text(self.vehicle)})")
+
     def refusal(self, scene: Scene) -> str | None:
         """Why this planner does not plan ``scene`` at all, or ``None``.
 
         The scene's vehicle must be the one the network was trained for; the start must be a
-        finite pose whose footprint lies inside the scene's bounds and does not overlap an
-        occupied cell of the OCC raster the network sees (the car's own perception, not the
-        scene's polygons).
+        finite pose whose footprint lies inside the scene's bounds (:func:`~multipark.checks.pose_problem`).
+        :meth:`plan_many` also refuses a start that overlaps an occupied cell of the OCC raster
+        the network sees (the car's own perception, not the scene's polygons).
         """
-        if not same_vehicle(scene.vehicle, self.vehicle):
-            return (f"the scene's vehicle ({vehicle_text(scene.vehicle)}) is not the one the checkpoint was trained "
-                    f"for ({vehicle_text(self.vehicle)})")
-        start = np.asarray(scene.start, dtype=float)
-        if start.shape != (3,) or not np.isfinite(start).all():
-            return "the start pose is not a finite [x, y, yaw]"
-        corners = self.vehicle.footprint(start)
-        xmin, ymin, xmax, ymax = np.asarray(scene.bounds, dtype=float)
-        if (corners[:, 0] < xmin).any() or (corners[:, 0] > xmax).any() or \
-                (corners[:, 1] < ymin).any() or (corners[:, 1] > ymax).any():
-            return "the start footprint leaves the scene bounds"
-        return None
+        return self.vehicle_problem(scene) or pose_problem(scene.start, scene.bounds, self.vehicle, "start")
 
     def plan_many(self, scenes: list[Scene]) -> list[Plan]:
         """Plans for ``scenes`` in one batched decoding; ``time_ms`` is the batch time per scene."""
