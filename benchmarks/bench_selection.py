@@ -40,18 +40,9 @@ from functools import partial  # noqa: E402
 import numpy as np  # noqa: E402
 from machine import cpu_name  # noqa: E402  (benchmarks/machine.py, beside this script)
 
+from multipark.metrics.interval import wilson  # noqa: E402
+
 DIFFICULTIES = ("normal", "complex", "extreme", "real")
-Z95 = 1.959963984540054  # two-sided 95% normal quantile
-
-
-def wilson(k: int, n: int, z: float = Z95) -> tuple[float, float]:
-    """95% Wilson score interval of a rate of ``k`` in ``n``."""
-    if n == 0:
-        return float("nan"), float("nan")
-    p = k / n
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 _PLANNER = None

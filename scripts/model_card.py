@@ -1,7 +1,15 @@
 """Evaluate a trained run on the fixed test suites and the DLP scenes, and write the model card.
 
     python scripts/model_card.py --run runs/multipark --weights multipark/assets/multipark_default.pt \
-        --suites runs/suites --dlp ../shared/data/dlp_dev.json --out multipark/assets/MODEL_CARD.md
+        --suites runs/suites --fresh runs/fresh --dlp ../shared/data/dlp_dev.json \
+        --compare runs/multipark/stage1.pt --compare-label "stage 1 only" --workers 2 \
+        --out multipark/assets/MODEL_CARD.md
+
+``--fresh`` names a second folder of ``test-*.json`` suites drawn with another seed (``multipark
+scenes --type mixed --seed S``), scored like the fixed ones, so that a figure tuned to the fixed
+suites would show. Every success rate comes with its 95 % Wilson interval, and the shipped
+planner's success and collision are broken down by difficulty x slot type (nine cells) for both
+decodings.
 
 Scores the shipped weights (beam decoding as ``multipark plan`` runs it; the paper's rollout with and
 without the candidate selection) and a comparison checkpoint (e.g. the run's ``stage1.pt``, teacher
@@ -28,9 +36,12 @@ from multipark.dataset.stats import dataset_stats
 from multipark.io.atomic import write_bytes_atomic, write_json_atomic
 from multipark.io.scene_io import read_scenes
 from multipark.metrics.evaluate import evaluate
+from multipark.metrics.interval import rate_text
 from multipark.plan import PlanFile
 from multipark.planner.beam import BeamConfig
 from multipark.planner.learned import LearnedPlanner
+from multipark.planner.run import plan_scenes
+from multipark.scenes.levels import GENERATED_SLOT_TYPES as SLOT_TYPES
 
 BEAM = BeamConfig()  # the sizes `multipark plan` uses by default
 
@@ -44,11 +55,37 @@ def fmt(v, f):
     return "–" if v is None else f.format(v)
 
 
-def score(planner: LearnedPlanner, scenes, name: str, out: Path) -> dict:
-    plans = [planner.plan(s) for s in scenes]
+LEVELS = ("normal", "complex", "extreme")
+
+
+def score(planner: LearnedPlanner, scenes, name: str, out: Path, workers: int) -> dict:
+    """The ``evaluate`` result of ``planner`` on ``scenes`` (also written to ``out/name.json``)."""
+    plans = plan_scenes(planner, scenes, workers=workers, progress=False)
     result = evaluate(scenes, PlanFile(planner="multipark", plans=plans), progress=False)
     write_json_atomic(out / f"{name}.json", result, indent=1)
-    return result["overall"]
+    return result
+
+
+def succ_text(rows: list[dict]) -> str:
+    """Success rate of per-scene rows with its 95 % interval."""
+    return rate_text(sum(bool(r["success"]) for r in rows), len(rows))
+
+
+def cell_table(results: dict, label: str, sets: tuple[str, ...]) -> list[str]:
+    """Markdown: success [95 % CI] / collision rate (n) per difficulty x slot type of one model."""
+    lines = ["| set | difficulty | " + " | ".join(SLOT_TYPES) + " | all |", "|---|---|" + "---|" * (len(SLOT_TYPES) + 1)]
+    for group in sets:
+        for level in LEVELS:
+            rows = results.get((label, f"{group}-{level}" if group != "fixed" else level))
+            if rows is None:
+                continue
+            cells = []
+            for t in SLOT_TYPES + ("all",):
+                sel = [r for r in rows if t == "all" or r.get("slot_type") == t]
+                coll = sum(bool(r["collision"]) for r in sel) / len(sel) if sel else float("nan")
+                cells.append(f"{succ_text(sel)} / {coll:.2f} ({len(sel)})" if sel else "–")
+            lines.append(f"| {group} | {level} | " + " | ".join(cells) + " |")
+    return lines
 
 
 def time_network(planner: LearnedPlanner, scenes, repeats: int = 1) -> list[float]:
@@ -68,7 +105,9 @@ def main() -> None:
     ap.add_argument("--run", required=True)
     ap.add_argument("--weights", required=True)
     ap.add_argument("--suites", required=True)
+    ap.add_argument("--fresh", default="", help="a folder of test-*.json suites with a seed never looked at")
     ap.add_argument("--dlp", default="")
+    ap.add_argument("--workers", type=int, default=2, help="planning processes (one thread each)")
     ap.add_argument("--out", required=True)
     ap.add_argument("--compare", default="", help="another checkpoint to score beside the shipped one")
     ap.add_argument("--compare-label", default="compare")
@@ -80,7 +119,9 @@ def main() -> None:
     torch.set_num_threads(1)
     run = Path(args.run)
     (run / "eval").mkdir(exist_ok=True)
-    sets = {d: read_scenes(Path(args.suites) / f"test-{d}.json") for d in ("normal", "complex", "extreme")}
+    sets = {d: read_scenes(Path(args.suites) / f"test-{d}.json") for d in LEVELS}
+    if args.fresh:
+        sets.update({f"fresh-{d}": read_scenes(Path(args.fresh) / f"test-{d}.json") for d in LEVELS})
     if args.dlp and Path(args.dlp).exists():
         sets["dlp"] = read_scenes(args.dlp)
     # (label, file tag, checkpoint, decoding, selection): the shipped planner as `multipark plan` runs
@@ -94,11 +135,15 @@ def main() -> None:
         models += [(args.compare_label, "compare", Path(args.compare), "beam", "safety"),
                    (f"{args.compare_label}, rollout", "compare-rollout", Path(args.compare), "rollout", "safety")]
     table = {}
+    per_scene = {}
     timing = {}
     for label, tag, ckpt, decoding, selection in models:
         planner = LearnedPlanner(ckpt, top_k=args.top_k, selection=selection, decoding=decoding)
         for name, scenes in sets.items():
-            table[(label, name)] = score(planner, scenes, f"{tag}-{name}", run / "eval")
+            result = score(planner, scenes, f"{tag}-{name}", run / "eval", args.workers)
+            table[(label, name)] = result["overall"]
+            per_scene[(label, name)] = result["scenes"]
+            print(f"{label} / {name}: success {succ_text(result['scenes'])}", flush=True)
         if tag in ("shipped", "shipped-rollout"):
             plan_ms = []
             for s in sets["normal"][:100]:
@@ -145,10 +190,19 @@ def main() -> None:
              "paper's argmax rollout instead (`--decoding rollout`) and rank its candidates the same way; "
              "`rollout, best score` takes the network's highest-scoring chain (`--decoding rollout --selection "
              "score`): the network alone, nothing checked.", "",
-             "| model | set | " + " | ".join(c[1] for c in COLS) + " |",
-             "|---|---|" + "---:|" * len(COLS)]
+             "`fresh-*` sets are suites drawn with another seed"
+             + (f" (`{args.fresh}`)" if args.fresh else "") + ", looked at only for this card. "
+             "`succ [95 % CI]` is the success rate with its Wilson interval: with 100–200 scenes a set, "
+             "rates closer than the intervals' half-widths (about 5–7 points) are not separable.", "",
+             "| model | set | succ [95 % CI] | " + " | ".join(c[1] for c in COLS[1:]) + " |",
+             "|---|---|---|" + "---:|" * (len(COLS) - 1)]
     for (label, name), m in table.items():
-        lines.append(f"| {label} | {name} | " + " | ".join(fmt(m.get(k), f) for k, _, f in COLS) + " |")
+        lines.append(f"| {label} | {name} | {succ_text(per_scene[(label, name)])} | "
+                     + " | ".join(fmt(m.get(k), f) for k, _, f in COLS[1:]) + " |")
+    groups = ("fixed",) + (("fresh",) if args.fresh else ())
+    for label in ("shipped", "shipped, rollout"):
+        lines += ["", f"### {label}: success [95 % CI] / collision rate (scenes) by difficulty x slot type", ""]
+        lines += cell_table(per_scene, label, groups)
     if timing:
         b, r, n = (np.array(timing[k]) for k in ("shipped", "shipped-rollout", "network"))
 

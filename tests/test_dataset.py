@@ -172,3 +172,39 @@ def test_torch_dataset_items_follow_the_batch_contract(built):
         assert torch.allclose(w[j, 0, :2], w[j - 1, -1, :2], atol=1e-4)
     # the last waypoint of the last segment is the target pose (the expert parks exactly)
     assert torch.allclose(w[n - 1, -1, :2], item["target_pose"][:2], atol=0.05)
+
+
+def test_cached_items_equal_rebuilt_ones_and_are_not_shared(built):
+    root, _ = built
+    fresh = ShardDataset(root, max_segments=8, pieces=16, max_points=256)
+    cached = ShardDataset(root, max_segments=8, pieces=16, max_points=256, cache=True)
+    for i in range(len(fresh)):
+        first, again, ref = cached[i], cached[i], fresh[i]  # built, then from the cache
+        for item in (first, again):
+            assert item.keys() == ref.keys()
+            for k in ref:
+                assert item[k].dtype == ref[k].dtype and torch.equal(item[k], ref[k]), k
+    item = cached[0]
+    item["bev"].zero_()
+    item["gt_waypoints"].zero_()  # a caller (noise, collate) changing its copy leaves the cache intact
+    assert torch.equal(cached[0]["bev"], fresh[0]["bev"])
+    assert torch.equal(cached[0]["gt_waypoints"], fresh[0]["gt_waypoints"])
+
+
+def test_far_starts_reach_farther_and_leave_other_recipes_unchanged():
+    base = dict(scenes=120, seed=7, difficulty_mix={"complex": 1.0}, type_mix={"perpendicular": 1.0})
+    near, far = DatasetConfig(**base), DatasetConfig(**base, far_start_share=1.0, far_start_along=14.0)
+    assert DatasetConfig(**base, far_start_share=0.0, far_start_along=20.0).digest() == near.digest()
+    assert far.digest() != near.digest()
+
+    def distances(cfg):
+        scenes = [dataset_scene(cfg, i) for i in range(0, 120, 3)]
+        return np.array([np.linalg.norm(s.start[:2] - s.target.pose[:2]) for s in scenes])
+
+    d_near, d_far = distances(near), distances(far)
+    assert np.percentile(d_far, 75) > np.percentile(d_near, 75) + 1.0
+    assert d_far.max() > d_near.max()
+    for field, value in (("far_start_share", 1.5), ("far_start_share", -0.1), ("far_start_along", 0.0),
+                         ("far_start_along", 1e6)):
+        with pytest.raises(InputError, match=field):
+            DatasetConfig(**{field: value})

@@ -63,3 +63,27 @@ def test_plan_refuses_missing_checkpoint(tmp_path, capsys):
     code = main(["plan", str(scenes), "--checkpoint", str(tmp_path / "nope.pt"), "--out", str(tmp_path / "p.json")])
     err = capsys.readouterr().err
     assert code == 2 and "nope.pt" in err and len(err.strip().splitlines()) == 1
+
+
+def test_train_starts_data_parallel_processes(tmp_path, capsys):
+    (tmp_path / "ds.yaml").write_text(yaml.safe_dump(TINY_DATASET))
+    cfg = {
+        "data": {"train_dir": str(tmp_path / "train"), "train_dataset": str(tmp_path / "ds.yaml"),
+                 "val_scenes": 0, "workers": 1, "max_points": 64},
+        "model": {"encoder_channels": [4, 8, 8], "d_model": 16, "n_heads": 2, "n_dec_layers": 1, "ffn_dim": 32},
+        "batch_size": 1, "processes": 2, "stage1_steps": 2, "stage2_steps": 1, "warmup_steps": 1, "val_every": 0,
+        "ckpt_every": 2, "log_every": 1, "progress": False, "num_threads": 1, "loss": {"rollout_top_k": 1},
+    }
+    (tmp_path / "train.yaml").write_text(yaml.safe_dump(cfg))
+    weights = tmp_path / "w.pt"
+    code = main(["train", "--config", str(tmp_path / "train.yaml"), "--out", str(tmp_path / "run"),
+                 "--export", str(weights)])
+    assert code == 0 and weights.exists()
+    assert "starting 2 data-parallel training processes" in capsys.readouterr().out
+    import torch
+
+    ckpt = torch.load(tmp_path / "run" / "final.pt", weights_only=True)
+    assert len(ckpt["rng"]) == 2  # one RNG state per process: it ran as two
+    # the finished run cannot be restarted without --resume
+    code = main(["train", "--config", str(tmp_path / "train.yaml"), "--out", str(tmp_path / "run")])
+    assert code == 2

@@ -15,8 +15,9 @@ budget:
   equal_steps: true
 seed: 0                    # training seed of every run (the suites use seed 1001, validation 1000)
 # dotted overrides applied to every run before its own: the tables' methods are trained without the
-# unmarked-lot noise that multipark_cpu (the shipped checkpoint) adds, so all share one noise setting
-common: {noise.psd_drop_prob: 0.0}
+# unmarked-lot noise that multipark_cpu (the shipped checkpoint) adds, so all share one noise setting;
+# the benchmark trains each run in this one process (global batch 16, as multipark_cpu's 2 x 8)
+common: {noise.psd_drop_prob: 0.0, processes: 1, batch_size: 16, num_threads: 2}
 suites:
   dir: runs/suites         # written by `multipark suites` semantics when missing
   count: 200               # scenes per difficulty written when missing

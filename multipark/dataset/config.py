@@ -33,7 +33,7 @@ LIMITS: dict[str, tuple[int | float, str]] = {
     "expert_max_expansions": (1_000_000, "about 10 minutes of search per scene"),
     "expert_time_limit": (3_600.0, "one hour per scene"),
     "along_starts": (100, "extra samples per solution"),
-    "max_segments": (64, "gear segments per solution; the model's N_s is 8"),
+    "max_segments": (64, "gear segments per solution; the default model's N_s is 12"),
     "pieces": (256, "pieces per curvature chunk; the model's N_p is 16"),
 }
 
@@ -56,6 +56,8 @@ class DatasetConfig:
     along_starts: int = 1  # extra samples at random points along the first segment of each solution
     max_segments: int = 8  # solutions with more gear segments are not used as samples
     pieces: int = 16  # N_p: pieces per curvature chunk stored with each segment
+    far_start_share: float = 0.0  # share of lots whose starts are drawn farther along the aisle
+    far_start_along: float = 14.0  # those lots' along-aisle start range [m] (StartSampling's: 7.5 bay, 9 parallel)
 
     def __post_init__(self):
         for name in ("scenes", "shard_size", "pieces", "max_segments", "expert_max_expansions", "seed",
@@ -72,6 +74,12 @@ class DatasetConfig:
         t = self.expert_time_limit
         if isinstance(t, bool) or not isinstance(t, numbers.Real) or not t > 0:
             raise InputError(f"must be a positive number of seconds, got {t!r}", field="expert_time_limit")
+        f = self.far_start_share
+        if isinstance(f, bool) or not isinstance(f, numbers.Real) or not 0 <= f <= 1:
+            raise InputError(f"must be a share within [0, 1], got {f!r}", field="far_start_share")
+        a = self.far_start_along
+        if isinstance(a, bool) or not isinstance(a, numbers.Real) or not 0 < a <= 100:
+            raise InputError(f"must be a distance within (0, 100] m, got {a!r}", field="far_start_along")
         for name, (limit, why) in LIMITS.items():
             v = getattr(self, name)
             if v > limit:
@@ -98,7 +106,11 @@ class DatasetConfig:
 
     def digest(self) -> str:
         """A short hash of everything that changes the samples."""
-        text = json.dumps({"format": DATASET_FORMAT_VERSION, **self.to_dict()}, sort_keys=True)
+        d = self.to_dict()
+        if not self.far_start_share:  # without far starts the samples are those of the recipes before it
+            d.pop("far_start_share")
+            d.pop("far_start_along")
+        text = json.dumps({"format": DATASET_FORMAT_VERSION, **d}, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
     @classmethod

@@ -33,6 +33,7 @@ from multipark.dataset.shards import open_dataset_dir, shard_problem, write_shar
 from multipark.dataset.splits import VAL_SEED, check_training_seed
 from multipark.io.errors import InputError
 from multipark.scenes.generator import TARGETS_PER_LOT, lot_scenes
+from multipark.scenes.levels import StartSampling
 from multipark.scenes.model import Scene
 
 
@@ -48,6 +49,14 @@ def dataset_scene(config: DatasetConfig, index: int) -> Scene:
     rng = np.random.default_rng([config.seed, lot, 0x5EED])
     difficulty = _draw(config.difficulty_mix, rng)
     slot_type = _draw(config.type_mix, rng)
+    if config.far_start_share and rng.random() < config.far_start_share:
+        # starts farther along the aisle, as in real lots (DLP: 5-17 m from the slot); a lot too
+        # short for them is drawn with the usual ranges
+        far = StartSampling(along_bay=config.far_start_along, along_parallel=config.far_start_along)
+        try:
+            return lot_scenes(difficulty, slot_type, config.seed, lot, sampling=far)[index % TARGETS_PER_LOT]
+        except RuntimeError:
+            pass
     return lot_scenes(difficulty, slot_type, config.seed, lot)[index % TARGETS_PER_LOT]
 
 

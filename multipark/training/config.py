@@ -32,6 +32,7 @@ class TrainConfig:
     device: str = "cpu"  # "cpu", "cuda", "cuda:N" or "auto"; under torchrun with CUDA: cuda:LOCAL_RANK
     num_threads: int = 0  # torch.set_num_threads per process; 0 leaves torch's default
     batch_size: int = 16  # samples per process and step (global batch = this x world size)
+    processes: int = 1  # data-parallel processes `multipark train` starts on this machine (torch.distributed.run)
     num_workers: int = 0  # DataLoader worker processes
     stage1_steps: int = 5000  # teacher-forcing steps (paper Eq. 7)
     stage2_steps: int = 800  # argmax-finetuning steps (Eq. 8); 0 = ablation "w/o argmax finetuning"
@@ -70,6 +71,8 @@ class TrainConfig:
         for name, least in _AT_LEAST.items():
             if getattr(self, name) < least:
                 raise ValueError(f"{name} must be >= {least}, got {getattr(self, name)}")
+        if self.processes > 64:
+            raise ValueError(f"processes must be <= 64 (processes on one machine), got {self.processes}")
         if self.stop_at_step is not None and self.stop_at_step < 1:
             raise ValueError(f"stop_at_step must be >= 1 (or null), got {self.stop_at_step}")
         if not (self.lr > 0 and self.stage2_lr > 0):
@@ -123,7 +126,10 @@ class TrainConfig:
 
 # smallest allowed values of the counting fields (the step counts and batch_size are checked above)
 _AT_LEAST = {"log_every": 1, "ckpt_every": 1, "val_batch_size": 1, "val_top_k": 1, "val_every": 0,
-             "val_max_samples": 0, "warmup_steps": 0, "num_threads": 0, "num_workers": 0, "seed": 0}
+             "val_max_samples": 0, "warmup_steps": 0, "num_threads": 0, "num_workers": 0, "seed": 0,
+             "processes": 1}
+
+
 def resolve_config(name: str | Path) -> Path:
     """A config path; a bare name (``multipark_cpu``) refers to the packaged ``multipark/configs/``.
 

@@ -52,7 +52,7 @@ def prepare_data(config: TrainConfig):
     build_dataset(d.train_dir, train_cfg, workers=d.workers)
     m = config.model
     opts = dict(bev=bev_config_of(m), max_segments=m.n_segments, pieces=m.n_pieces, max_points=d.max_points)
-    train = ShardDataset(d.train_dir, kinds=d.kinds, **opts)
+    train = ShardDataset(d.train_dir, kinds=d.kinds, cache=True, **opts)
     val = None
     if val_cfg is not None:
         sys.stdout.write(f"validation data: {d.val_dir}\n")

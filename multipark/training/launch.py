@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import subprocess
 import sys
 from pathlib import Path
 
@@ -59,7 +60,36 @@ def train_from_config(config_name: str | Path, out: str | Path, resume: bool = F
     if len(train_set) < config.batch_size * world:
         raise InputError(f"{len(train_set)} training items are fewer than one global batch "
                          f"(batch_size {config.batch_size} x {world} process(es))", file=config.data.train_dir)
-    final = train(config, train_set, val_set, out, resume=resume)
+    if config.processes > 1 and "WORLD_SIZE" not in os.environ:
+        del train_set, val_set  # each process opens its own
+        final = _train_processes(config.processes, path, out, resume=resume, extend=extend, threads=threads)
+    else:
+        final = train(config, train_set, val_set, out, resume=resume)
     if export:
         export_weights(final, export)
     return final
+
+
+def _train_processes(n: int, config_path: Path, out: str | Path, resume: bool, extend: bool,
+                     threads: int | None) -> Path:
+    """Run this same training in ``n`` data-parallel processes under ``torch.distributed.run``.
+
+    The datasets exist already (built by the caller), so the processes only open them. Returns the
+    final (or last) checkpoint that rank 0 wrote.
+
+    Raises:
+        InputError: a process failed (its own output, above on the terminal, says why).
+    """
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", f"--nproc_per_node={n}",
+           "-m", "multipark", "train", "--config", str(config_path), "--out", str(out)]
+    cmd += ["--resume"] if resume else []
+    cmd += ["--extend"] if extend else []
+    cmd += ["--threads", str(threads)] if threads else []
+    sys.stdout.write(f"starting {n} data-parallel training processes\n")
+    sys.stdout.flush()
+    rc = subprocess.call(cmd)
+    if rc != 0:
+        raise InputError(f"a training process exited with status {rc}; its output above says why "
+                         "(a killed run continues with --resume)", file=str(out))
+    final = Path(out) / "final.pt"
+    return final if final.exists() else Path(out) / "last.pt"
