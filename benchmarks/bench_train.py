@@ -3,7 +3,8 @@
 Each *variant* is a code tree and a set of config overrides on a base training config
 (``multipark_cpu`` by default): ``LABEL[@TREE][:KEY=VALUE,KEY=VALUE]`` with dotted keys
 (``procs=N`` runs N data-parallel processes under ``torch.distributed.run``; the samples per
-step are then ``batch_size × N``), e.g.
+step are then ``batch_size × N``; without it a variant runs as many as its config's
+``processes``, each with ``--threads / N`` torch threads unless ``num_threads`` is given), e.g.
 
     python benchmarks/bench_train.py --variant main@/tmp/mp-main --variant new:model.fast_attention=true \\
         --steps1 120 --steps2 30 --seeds 0,1 --out docs/benchmarks/train.md
@@ -31,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import inspect
 import json
 import os
 import platform
@@ -48,7 +50,7 @@ def parse_variant(text: str) -> dict:
     """``LABEL[@TREE][:KEY=VALUE,...]`` -> ``{"label", "tree", "overrides"}``."""
     head, _, over = text.partition(":")
     label, _, tree = head.partition("@")
-    overrides, procs = {}, 1
+    overrides, procs = {}, None
     for item in filter(None, over.split(",")):
         key, eq, value = item.partition("=")
         if not eq:
@@ -90,7 +92,10 @@ def worker(args) -> None:
     torch.set_num_threads(config.num_threads)
     m = config.model
     opts = dict(bev=bev_config_of(m), max_segments=m.n_segments, pieces=m.n_pieces, max_points=config.data.max_points)
+    if "cache" in inspect.signature(ShardDataset).parameters:  # as `multipark train` opens it
+        opts["cache"] = True
     train_set = ShardDataset(config.data.train_dir, kinds=config.data.kinds, **opts)  # built by the driver
+    opts.pop("cache", None)
     val_set = ShardDataset(config.data.val_dir, kinds=("full",), **opts)
     run = Path(args.run_dir)
     t0 = time.perf_counter()
@@ -122,7 +127,8 @@ def build_data(data: Path, scenes: int, val_scenes: int) -> None:
 
     data.mkdir(parents=True, exist_ok=True)
     base = DatasetConfig.from_yaml(str(ROOT / "multipark" / "configs" / "dataset_default.yaml")).to_dict()
-    recipe = {**base, "scenes": scenes, "seed": 900}
+    # without the far starts, so that trees from before them read the shards
+    recipe = {k: v for k, v in {**base, "scenes": scenes, "seed": 900}.items() if not k.startswith("far_start")}
     (data / "recipe.yaml").write_text(yaml.safe_dump({"dataset": recipe}))
     build_dataset(data / "train", DatasetConfig(**recipe), workers=2)
     val = {**recipe, "scenes": val_scenes, "seed": VAL_SEED, "shift_starts": False, "along_starts": 0}
@@ -162,6 +168,9 @@ def main() -> None:
     for v in variants:
         env = dict(os.environ)
         tree = Path(v["tree"]).absolute() if v["tree"] else ROOT
+        if v["procs"] is None:
+            v["procs"] = int(v["overrides"].get("processes", _config_processes(tree, args.config)))
+        threads = args.threads if "num_threads" in v["overrides"] else max(1, args.threads // v["procs"])
         env["PYTHONPATH"] = str(tree)
         for seed in seeds:
             run_dir = work / "runs" / f"{v['label']}-seed{seed}"
@@ -174,7 +183,7 @@ def main() -> None:
             cmd = launch + [str(Path(__file__).resolve()), "--worker", "--config", args.config,
                    "--overrides", json.dumps(v["overrides"]), "--seed", str(seed), "--data", str(data),
                    "--run-dir", str(run_dir), "--steps1", str(args.steps1), "--steps2", str(args.steps2),
-                   "--threads", str(args.threads), "--log-every", str(args.log_every),
+                   "--threads", str(threads), "--log-every", str(args.log_every),
                    "--val-scenes", str(args.val_scenes), "--variant", v["label"]]
             print(f"bench_train: {v['label']} seed {seed} ({tree})", flush=True)
             subprocess.run(cmd, env=env, check=True, cwd=tree)
@@ -183,6 +192,16 @@ def main() -> None:
     print(report)
     if args.out:
         Path(args.out).write_text(report)
+
+
+def _config_processes(tree: Path, config: str) -> int:
+    """The ``processes`` of ``config`` in the code tree ``tree`` (1 where the tree's config has none)."""
+    from multipark.training.config import read_config_mapping
+
+    path = Path(config)
+    if not path.suffix:
+        path = tree / "multipark" / "configs" / f"{config}.yaml"
+    return int(read_config_mapping(path).get("processes", 1))
 
 
 def _mean(xs):

@@ -26,10 +26,12 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    from multipark.training.launch import train_from_config
+    from multipark.training.launch import is_rank0, train_from_config
 
     final = train_from_config(args.config, args.out, resume=args.resume, extend=args.extend, export=args.export,
                               threads=args.threads)
+    if not is_rank0():
+        return 0  # the launching process reports
     sys.stdout.write(f"checkpoint: {final}\n")
     if args.export:
         sys.stdout.write(f"weights: {args.export}\n")

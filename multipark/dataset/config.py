@@ -102,15 +102,16 @@ class DatasetConfig:
         return (self.scenes + self.shard_size - 1) // self.shard_size
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        """The recipe's fields; the far-start ones only when used (a recipe without them reads as before)."""
+        d = asdict(self)
+        if not self.far_start_share:
+            d.pop("far_start_share")
+            d.pop("far_start_along")
+        return d
 
     def digest(self) -> str:
         """A short hash of everything that changes the samples."""
-        d = self.to_dict()
-        if not self.far_start_share:  # without far starts the samples are those of the recipes before it
-            d.pop("far_start_share")
-            d.pop("far_start_along")
-        text = json.dumps({"format": DATASET_FORMAT_VERSION, **d}, sort_keys=True)
+        text = json.dumps({"format": DATASET_FORMAT_VERSION, **self.to_dict()}, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
     @classmethod

@@ -40,22 +40,27 @@ def data_recipes(config: TrainConfig):
     return train_cfg, val_cfg
 
 
-def prepare_data(config: TrainConfig):
-    """Build (or complete) the datasets of ``config.data`` and open them: ``(train, val or None)``."""
+def prepare_data(config: TrainConfig, report: bool = True):
+    """Build (or complete) the datasets of ``config.data`` and open them: ``(train, val or None)``.
+
+    ``report``: name the folders on stdout (off in all but one of several training processes).
+    """
     from multipark.data.features import bev_config_of
     from multipark.dataset.engine import build_dataset
     from multipark.dataset.torch_dataset import ShardDataset
 
     d = config.data
     train_cfg, val_cfg = data_recipes(config)
-    sys.stdout.write(f"training data: {d.train_dir}\n")
+    if report:
+        sys.stdout.write(f"training data: {d.train_dir}\n")
     build_dataset(d.train_dir, train_cfg, workers=d.workers)
     m = config.model
     opts = dict(bev=bev_config_of(m), max_segments=m.n_segments, pieces=m.n_pieces, max_points=d.max_points)
     train = ShardDataset(d.train_dir, kinds=d.kinds, cache=True, **opts)
     val = None
     if val_cfg is not None:
-        sys.stdout.write(f"validation data: {d.val_dir}\n")
+        if report:
+            sys.stdout.write(f"validation data: {d.val_dir}\n")
         build_dataset(d.val_dir, val_cfg, workers=d.workers, validation=True)
         val = ShardDataset(d.val_dir, kinds=("full",), **opts)
     return train, val

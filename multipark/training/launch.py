@@ -54,15 +54,17 @@ def train_from_config(config_name: str | Path, out: str | Path, resume: bool = F
     elif (Path(out) / "last.pt").exists():
         raise InputError("holds a run already; continue it with --resume or use another --out",
                          file=str(Path(out) / "last.pt"))
-    train_set, val_set = prepare_data(config)
-    sys.stdout.write(f"{len(train_set)} training items, {len(val_set) if val_set else 0} validation items\n")
+    train_set, val_set = prepare_data(config, report=is_rank0())
+    if is_rank0():
+        sys.stdout.write(f"{len(train_set)} training items, {len(val_set) if val_set else 0} validation items\n")
     world = int(os.environ.get("WORLD_SIZE", "1"))
     if len(train_set) < config.batch_size * world:
         raise InputError(f"{len(train_set)} training items are fewer than one global batch "
                          f"(batch_size {config.batch_size} x {world} process(es))", file=config.data.train_dir)
     if config.processes > 1 and "WORLD_SIZE" not in os.environ:
         del train_set, val_set  # each process opens its own
-        final = _train_processes(config.processes, path, out, resume=resume, extend=extend, threads=threads)
+        final = _train_processes(config.processes, path, out, resume=resume, extend=extend, threads=threads,
+                                 config_threads=config.num_threads or 1)
     else:
         final = train(config, train_set, val_set, out, resume=resume)
     if export:
@@ -70,8 +72,17 @@ def train_from_config(config_name: str | Path, out: str | Path, resume: bool = F
     return final
 
 
+_CHILD = "MULTIPARK_TRAIN_CHILD"  # set in the processes that _train_processes starts
+
+
+def is_rank0() -> bool:
+    """Whether this process reports to the terminal: the only one, rank 0 of data-parallel training
+    started by hand (torchrun), and not the processes ``multipark train`` starts itself (it reports)."""
+    return os.environ.get("RANK", "0") == "0" and os.environ.get(_CHILD) != "1"
+
+
 def _train_processes(n: int, config_path: Path, out: str | Path, resume: bool, extend: bool,
-                     threads: int | None) -> Path:
+                     threads: int | None, config_threads: int) -> Path:
     """Run this same training in ``n`` data-parallel processes under ``torch.distributed.run``.
 
     The datasets exist already (built by the caller), so the processes only open them. Returns the
@@ -87,7 +98,8 @@ def _train_processes(n: int, config_path: Path, out: str | Path, resume: bool, e
     cmd += ["--threads", str(threads)] if threads else []
     sys.stdout.write(f"starting {n} data-parallel training processes\n")
     sys.stdout.flush()
-    rc = subprocess.call(cmd)
+    env = {**os.environ, "OMP_NUM_THREADS": str(threads or config_threads), _CHILD: "1"}
+    rc = subprocess.call(cmd, env=env)
     if rc != 0:
         raise InputError(f"a training process exited with status {rc}; its output above says why "
                          "(a killed run continues with --resume)", file=str(out))
