@@ -12,6 +12,7 @@ from multipark.cli import (
     evaluate_cmd,
     expert_cmd,
     plan_cmd,
+    render_cmd,
     scenes_cmd,
     show_cmd,
     suites_cmd,
@@ -21,7 +22,7 @@ from multipark.cli.args import OneLineParser
 from multipark.io.errors import InputError
 
 VERBS = (scenes_cmd, show_cmd, expert_cmd, dataset_cmd, suites_cmd, train_cmd, plan_cmd, evaluate_cmd, benchmark_cmd,
-         demo_cmd)
+         demo_cmd, render_cmd)
 
 
 def build_parser() -> OneLineParser:

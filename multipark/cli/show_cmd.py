@@ -18,6 +18,11 @@ def add_parser(sub) -> None:
     g.add_argument("--index", type=nonneg_int, default=0, help="index of the scene in the file (default: 0)")
     g.add_argument("--scene-id", help="id of the scene to draw (instead of --index)")
     p.add_argument("--out", required=True, help="output picture (.png)")
+    p.add_argument("--cameras", action="store_true",
+                   help="put the rig's camera images from the scene's start and their bird's-eye (IPM) image "
+                        "beside the scene")
+    p.add_argument("--rig", default="default", help="with --cameras: rig file or packaged rig (default: default)")
+    p.add_argument("--seed", type=nonneg_int, default=0, help="with --cameras: seed of the images' look (default: 0)")
     p.set_defaults(run=run)
 
 
@@ -27,8 +32,20 @@ def run(args) -> int:
     from multipark.viz.scene_plot import save_scene_png
 
     check_writable(args.out)
+    rig = None
+    if args.cameras:
+        from multipark.camera.rig import load_rig
+
+        rig = load_rig(args.rig)
     scene = pick_scene(read_scenes(args.scenes, require_scenes=True), args.scenes, args.index, args.scene_id)
     plan = plan_for(read_plans(args.plans), scene.id, args.plans) if args.plans else None
-    save_scene_png(args.out, scene, plan)
+    if rig is not None:
+        import numpy as np
+
+        from multipark.camera.figure import save_scene_cameras_png
+
+        save_scene_cameras_png(args.out, scene, rig, np.random.default_rng(args.seed), plan)
+    else:
+        save_scene_png(args.out, scene, plan)
     sys.stdout.write(f"wrote {args.out} ({scene.id})\n")
     return 0
