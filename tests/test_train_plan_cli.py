@@ -75,7 +75,7 @@ def test_train_starts_data_parallel_processes(tmp_path, capsys):
         "ckpt_every": 2, "log_every": 1, "progress": False, "num_threads": 1, "loss": {"rollout_top_k": 1},
     }
     (tmp_path / "train.yaml").write_text(yaml.safe_dump(cfg))
-    weights = tmp_path / "w.pt"
+    weights = tmp_path / "run" / "w.pt"  # inside the run folder, which the run creates
     code = main(["train", "--config", str(tmp_path / "train.yaml"), "--out", str(tmp_path / "run"),
                  "--export", str(weights)])
     assert code == 0 and weights.exists()

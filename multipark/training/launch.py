@@ -45,7 +45,11 @@ def train_from_config(config_name: str | Path, out: str | Path, resume: bool = F
         config.num_threads = threads  # speed only
     check_folder_writable(out)
     if export:
-        check_writable(export)
+        export_dir = Path(export).absolute().parent
+        if export_dir.is_relative_to(Path(out).absolute()):
+            check_folder_writable(export_dir)  # inside the run folder, which the run creates
+        else:
+            check_writable(export)
     if extend and not resume:
         raise InputError("--extend changes the step counts of a run being resumed; it needs --resume",
                          field="--extend")
@@ -68,6 +72,7 @@ def train_from_config(config_name: str | Path, out: str | Path, resume: bool = F
     else:
         final = train(config, train_set, val_set, out, resume=resume)
     if export:
+        Path(export).parent.mkdir(parents=True, exist_ok=True)
         export_weights(final, export)
     return final
 
