@@ -19,6 +19,7 @@ from torch.utils.data import Dataset
 from multipark.bev.config import BEVConfig
 from multipark.data.features import build_features
 from multipark.data.targets import build_targets
+from multipark.dataset.camera_images import CameraImages
 from multipark.dataset.shards import read_dataset_shard, read_manifest_digest
 from multipark.io.errors import InputError
 from multipark.io.scene_io import scene_from_dict
@@ -35,21 +36,32 @@ class ShardDataset(Dataset):
         max_points: obstacle points per item (EC-ESDF).
         kinds: sample kinds to keep (``"full"``, ``"shift"``, ``"along"``).
         limit: keep at most this many items (first ones), for small runs.
-        cache: keep every item built, compactly (the binary BEV channels bit-packed, about 20 kB an
-            item), so that later epochs skip rebuilding rasters and labels. Items are pure functions
-            of the shards, so a cached item equals a rebuilt one exactly. Each process (and each
-            DataLoader worker) holds its own cache.
+        cache: keep every item built (:class:`ItemCache`: the 0/1 BEV raster bit-packed, about
+            20 kB an item), so that later epochs skip rebuilding rasters and labels. Items are pure
+            functions of the shards, so a cached item equals a rebuilt one exactly. Each process
+            (and each DataLoader worker) holds its own cache.
+        images: also give each item the camera images of its sample, ``item["images"]``
+            ``(C, 3, H, W)`` uint8 RGB in rig order, read from the dataset's camera folder
+            (:mod:`multipark.dataset.camera_files`, rendered by ``multipark camera-data``). Every
+            shard used needs its camera file; the rig's cameras must share one image size. Off,
+            items are exactly what they are without camera data. With ``cache``, the images are
+            cached compressed (their JPEG bytes, about 27 kB a sample of the default rig, shared by
+            the sample's items) and decoded on each access (under 1 ms a sample).
+        camera_dirs: the camera folder of each root (default ``ROOT/cameras``).
     """
 
     def __init__(self, roots: str | os.PathLike | list, bev: BEVConfig = BEVConfig(), max_segments: int = 8,
                  pieces: int = 16, max_points: int = 512, kinds: tuple[str, ...] = ("full", "shift", "along"),
-                 limit: int | None = None, cache: bool = False):
+                 limit: int | None = None, cache: bool = False, images: bool = False,
+                 camera_dirs: list | None = None):
         roots = [roots] if isinstance(roots, (str, os.PathLike)) else list(roots)
+        cameras = CameraImages(roots, camera_dirs) if images else None
         self.bev, self.max_segments, self.pieces, self.max_points = bev, max_segments, pieces, max_points
         self._scenes: list[dict] = []  # scene dicts; parsed lazily
         self._parsed: dict[int, object] = {}
         self._items: list[tuple[int, list[float], list[dict]]] = []  # (scene ref, start, solution)
-        for root in roots:
+        self._image_refs: list[tuple[int, int, int]] = []  # per item: (root, shard, sample) of its images
+        for r, root in enumerate(roots):
             config, digest = read_manifest_digest(root)
             for k in range(config.num_shards):
                 try:
@@ -58,17 +70,23 @@ class ShardDataset(Dataset):
                     if e.reason == "missing shard":
                         continue  # a partial dataset: use the shards that exist
                     raise  # an invalid shard: one line naming it (multipark dataset regenerates it)
+                if cameras is not None:
+                    cameras.check_shard(r, k, shard)
                 base = len(self._scenes)
                 self._scenes += shard["scenes"]
-                for s in shard["samples"]:
+                for n, s in enumerate(shard["samples"]):
                     if s["kind"] not in kinds:
                         continue
                     for sol in s["solutions"]:
                         if len(sol) <= max_segments:
                             self._items.append((base + s["scene"], s["start"], sol))
+                            self._image_refs.append((r, k, n))
         if limit is not None:
             self._items = self._items[:limit]
-        self._cache: dict[int, tuple] | None = {} if cache else None
+        self._cameras = cameras
+        self._image_refs = self._image_refs[:len(self._items)] if cameras is not None else []
+        self._cache = ItemCache(len(self._items)) if cache else None
+        self._image_cache: dict[tuple[int, int, int], list[bytes]] | None = {} if cache and images else None
         if not self._items:
             raise InputError("no samples found", file=", ".join(str(Path(r)) for r in roots))
 
@@ -81,12 +99,28 @@ class ShardDataset(Dataset):
         return self._parsed[ref]
 
     def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
-        if self._cache is not None and i in self._cache:
-            return _unpack(*self._cache[i])
+        item = self._item(i)
+        if self._cameras is not None:
+            item["images"] = self._images(i)
+        return item
+
+    def _item(self, i: int) -> dict[str, torch.Tensor]:
+        if self._cache is not None and self._cache.has(i):
+            return self._cache.get(i)
         item = self._build(i)
         if self._cache is not None:
-            self._cache[i] = _pack(item)
+            self._cache.put(i, item)
         return item
+
+    def _images(self, i: int) -> torch.Tensor:
+        """``(C, 3, H, W)`` uint8: item ``i``'s camera images."""
+        ref = self._image_refs[i]
+        jpegs = self._image_cache.get(ref) if self._image_cache is not None else None
+        if jpegs is None:
+            jpegs = self._cameras.jpegs(*ref)
+            if self._image_cache is not None:
+                self._image_cache[ref] = jpegs
+        return self._cameras.decode(jpegs, ref)
 
     def _build(self, i: int) -> dict[str, torch.Tensor]:
         ref, start, sol = self._items[i]
@@ -101,21 +135,55 @@ class ShardDataset(Dataset):
         return item
 
 
-def _pack(item: dict[str, torch.Tensor]) -> tuple[np.ndarray | None, tuple[int, ...], dict[str, torch.Tensor]]:
-    """``(bits, shape, rest)``: a 0/1 BEV raster bit-packed (``bits`` None: kept as it is in ``rest``)."""
-    bev = item["bev"].numpy()
-    rest = {k: v for k, v in item.items() if k not in ("bev", "occ_gt", "psd_gt")}
-    if not ((bev == 0) | (bev == 1)).all():
-        return None, bev.shape, {**rest, "bev": item["bev"]}
-    return np.packbits(bev.astype(bool), axis=None), bev.shape, rest
+class ItemCache:
+    """Built items of a dataset, held in one preallocated array per field, row ``i`` for item ``i``.
 
+    One array per field (allocated zeroed at the first item, so the pages of rows never filled
+    cost no memory) rather than small arrays per item: small long-lived allocations made between
+    an item's large temporary ones fragment the C heap, which then cannot shrink (measured: 200 kB
+    of growth per cached item instead of 20 kB). The BEV raster is bit-packed when it is 0/1;
+    an item whose raster is not is kept unpacked beside the arrays.
 
-def _unpack(bits: np.ndarray | None, shape: tuple[int, ...], rest: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-    if bits is None:
-        bev = rest["bev"].clone()
-    else:
-        bev = torch.from_numpy(np.unpackbits(bits, count=int(np.prod(shape))).reshape(shape).astype(np.float32))
-    item = {**{k: v.clone() for k, v in rest.items()}, "bev": bev}
-    item["occ_gt"] = bev[0].clone()
-    item["psd_gt"] = bev[1].clone()
-    return item
+    Args:
+        n: number of items.
+    """
+
+    def __init__(self, n: int):
+        self.n = n
+        self._filled = np.zeros(n, dtype=bool)
+        self._arrays: dict[str, np.ndarray] | None = None
+        self._bev_shape: tuple[int, ...] = ()
+        self._raw_bev: dict[int, torch.Tensor] = {}  # items whose raster is not 0/1
+
+    def has(self, i: int) -> bool:
+        return bool(self._filled[i])
+
+    def put(self, i: int, item: dict[str, torch.Tensor]) -> None:
+        """Keep item ``i`` (its ``occ_gt`` / ``psd_gt`` are the raster's first two channels)."""
+        bev = item["bev"].numpy()
+        fields = {k: v.numpy() for k, v in item.items() if k not in ("bev", "occ_gt", "psd_gt")}
+        if self._arrays is None:
+            self._bev_shape = bev.shape
+            self._arrays = {k: np.zeros((self.n,) + v.shape, dtype=v.dtype) for k, v in fields.items()}
+            self._arrays["bits"] = np.zeros((self.n, (bev.size + 7) // 8), dtype=np.uint8)
+        for k, v in fields.items():
+            self._arrays[k][i] = v
+        if ((bev == 0) | (bev == 1)).all():
+            self._arrays["bits"][i] = np.packbits(bev.astype(bool), axis=None)
+        else:
+            self._raw_bev[i] = item["bev"].clone()
+        self._filled[i] = True
+
+    def get(self, i: int) -> dict[str, torch.Tensor]:
+        """A fresh copy of item ``i`` (changing it leaves the cache as it was)."""
+        a = self._arrays
+        item = {k: torch.from_numpy(v[i].copy()) for k, v in a.items() if k != "bits"}
+        if i in self._raw_bev:
+            bev = self._raw_bev[i].clone()
+        else:
+            bits = np.unpackbits(a["bits"][i], count=int(np.prod(self._bev_shape)))
+            bev = torch.from_numpy(bits.reshape(self._bev_shape).astype(np.float32))
+        item["bev"] = bev
+        item["occ_gt"] = bev[0].clone()
+        item["psd_gt"] = bev[1].clone()
+        return item
