@@ -7,6 +7,7 @@ import warnings
 
 from multipark.cli import (
     benchmark_cmd,
+    camera_data_cmd,
     dataset_cmd,
     demo_cmd,
     evaluate_cmd,
@@ -22,7 +23,7 @@ from multipark.cli.args import OneLineParser
 from multipark.io.errors import InputError
 
 VERBS = (scenes_cmd, show_cmd, expert_cmd, dataset_cmd, suites_cmd, train_cmd, plan_cmd, evaluate_cmd, benchmark_cmd,
-         demo_cmd, render_cmd)
+         demo_cmd, render_cmd, camera_data_cmd)
 
 
 def build_parser() -> OneLineParser:

@@ -19,7 +19,7 @@ from torch.utils.data import Dataset
 from multipark.bev.config import BEVConfig
 from multipark.data.features import build_features
 from multipark.data.targets import build_targets
-from multipark.dataset.camera_images import CameraImages
+from multipark.dataset.camera_images import CameraImages, JpegStore
 from multipark.dataset.shards import read_dataset_shard, read_manifest_digest
 from multipark.io.errors import InputError
 from multipark.io.scene_io import scene_from_dict
@@ -46,7 +46,8 @@ class ShardDataset(Dataset):
             shard used needs its camera file; the rig's cameras must share one image size. Off,
             items are exactly what they are without camera data. With ``cache``, the images are
             cached compressed (their JPEG bytes, about 27 kB a sample of the default rig, shared by
-            the sample's items) and decoded on each access (under 1 ms a sample).
+            the sample's items, :class:`~multipark.dataset.camera_images.JpegStore`) and decoded on
+            each access (about 2 ms a sample of four images).
         camera_dirs: the camera folder of each root (default ``ROOT/cameras``).
     """
 
@@ -86,7 +87,7 @@ class ShardDataset(Dataset):
         self._cameras = cameras
         self._image_refs = self._image_refs[:len(self._items)] if cameras is not None else []
         self._cache = ItemCache(len(self._items)) if cache else None
-        self._image_cache: dict[tuple[int, int, int], list[bytes]] | None = {} if cache and images else None
+        self._image_cache = JpegStore() if cache and images else None
         if not self._items:
             raise InputError("no samples found", file=", ".join(str(Path(r)) for r in roots))
 
@@ -119,7 +120,7 @@ class ShardDataset(Dataset):
         if jpegs is None:
             jpegs = self._cameras.jpegs(*ref)
             if self._image_cache is not None:
-                self._image_cache[ref] = jpegs
+                self._image_cache.put(ref, jpegs)
         return self._cameras.decode(jpegs, ref)
 
     def _build(self, i: int) -> dict[str, torch.Tensor]:
