@@ -60,11 +60,14 @@ class HeatmapHead(nn.Module):
 
 
 class BEVEncoder(nn.Module):
-    """BEV rasters -> strided features and OCC / PSD heatmap logits."""
+    """BEV rasters (or camera features on the BEV grid) -> strided features and OCC / PSD heatmap logits.
 
-    def __init__(self, config: ModelConfig) -> None:
+    ``in_channels`` overrides ``config.in_channels`` (the camera mode's features plus the target channel).
+    """
+
+    def __init__(self, config: ModelConfig, in_channels: int | None = None) -> None:
         super().__init__()
-        chans = (config.in_channels,) + config.encoder_channels
+        chans = (config.in_channels if in_channels is None else in_channels,) + config.encoder_channels
         self.stages = nn.ModuleList(ConvStage(a, b) for a, b in zip(chans[:-1], chans[1:]))
         self.occ_head = HeatmapHead(chans[-1], config.stride)
         self.psd_head = HeatmapHead(chans[-1], config.stride)
@@ -74,7 +77,7 @@ class BEVEncoder(nn.Module):
         """Encode rasters.
 
         Args:
-            bev: ``(B, C_in, H, W)`` rasters.
+            bev: ``(B, C_in, H, W)`` rasters or BEV features.
 
         Returns:
             ``features`` ``(B, C, h, w)``, ``occ_logits`` and ``psd_logits`` ``(B, H, W)``.

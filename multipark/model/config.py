@@ -7,6 +7,9 @@ from dataclasses import asdict, dataclass
 
 MODEL_KINDS = ("multipark", "onlyreg", "parkinge2e", "parkingmlp", "transfuser", "transparking")
 METHODS = ("multipark", "goalstatus") + MODEL_KINDS[1:]  # ModelConfig.method: what a checkpoint holds
+INPUT_MODES = ("raster", "camera")
+CAMERA_BACKBONES = ("mbconv", "resnet", "efficientnet_b0")  # multipark/model/camera_backbone.py
+CAMERA_FIELDS = ("input_mode", "camera_rig", "camera_backbone", "camera_channels", "camera_features", "camera_merge")
 
 
 @dataclass
@@ -58,9 +61,20 @@ class ModelConfig:
     path_points: int = 30  # waypoint baselines: points per path after the start (GT subsampled to this many)
     coord_bins: int = 200  # parkinge2e, transparking: uniform bins over the BEV extent for each of x and y
     n_paths: int = 6  # parkingmlp: K anchor-free paths per scene
+    # --- input mode (DESIGN.md §1): "raster" reads the BEV rasters [occ, psd, target] as a perception stack
+    # delivers them; "camera" reads surround-view images (multipark/model/camera_encoder.py) and, of the
+    # rasters, only the target channel (the user's pick). The camera fields below apply to "camera" only.
+    input_mode: str = "raster"  # one of INPUT_MODES
+    camera_rig: str = "default"  # rig file or packaged rig name (multipark/configs/rig_NAME.yaml)
+    camera_backbone: str = "mbconv"  # "mbconv" (EfficientNet blocks), "resnet", "efficientnet_b0" (torchvision)
+    camera_channels: tuple[int, ...] = (16, 24, 40)  # backbone widths at 1/2, 1/4, 1/8 of the image
+    camera_features: int = 32  # C_bev: feature channels per BEV cell after IPM
+    camera_merge: str = "mean"  # cameras per BEV cell: "mean" over those that see it, or "best" (nearest its axis)
 
     def __post_init__(self) -> None:
         self.encoder_channels = tuple(int(c) for c in self.encoder_channels)
+        self.camera_channels = tuple(int(c) for c in self.camera_channels)
+        self._check_camera()
         if self.d_model % self.n_heads:
             raise ValueError(f"d_model={self.d_model} is not a multiple of n_heads={self.n_heads}")
         if self.d_model % 4:
@@ -79,6 +93,31 @@ class ModelConfig:
             raise ValueError("kind 'onlyreg' regresses one path: it needs n_lon = n_lat = 1")
         if self.path_points < 1 or self.coord_bins < 2 or self.n_paths < 1:
             raise ValueError("need path_points >= 1, coord_bins >= 2 and n_paths >= 1")
+
+    def _check_camera(self) -> None:
+        if self.input_mode not in INPUT_MODES:
+            raise ValueError(f"input_mode must be one of {INPUT_MODES}, got {self.input_mode!r}")
+        if self.input_mode != "camera":
+            return
+        if self.camera_backbone not in CAMERA_BACKBONES:
+            raise ValueError(f"camera_backbone must be one of {CAMERA_BACKBONES}, got {self.camera_backbone!r}")
+        if self.camera_merge not in ("mean", "best"):
+            raise ValueError(f"camera_merge must be 'mean' or 'best', got {self.camera_merge!r}")
+        if len(self.camera_channels) != 3 or min(self.camera_channels) < 1 or self.camera_features < 1:
+            raise ValueError("camera_channels must be three positive widths and camera_features positive, got "
+                             f"{list(self.camera_channels)} and {self.camera_features}")
+        if self.camera_backbone == "resnet" and any(c > 8 and c % 8 for c in self.camera_channels):
+            raise ValueError(f"camera_backbone 'resnet' needs widths up to 8 or multiples of 8 (GroupNorm), got "
+                             f"{list(self.camera_channels)}")
+        if not (self.use_occ and self.use_psd):
+            raise ValueError("input_mode 'camera' reads no OCC or PSD rasters: use_occ and use_psd must stay true")
+        if self.kind != "multipark":
+            raise ValueError(f"input_mode 'camera' is built for kind 'multipark', got {self.kind!r}")
+
+    @property
+    def camera_mode(self) -> bool:
+        """Whether the network reads camera images (``input_mode == "camera"``)."""
+        return self.input_mode == "camera"
 
     @property
     def method(self) -> str:
@@ -101,8 +140,13 @@ class ModelConfig:
         return 2 ** len(self.encoder_channels)
 
     def to_dict(self) -> dict:
+        """The fields; in raster mode without the input-mode and camera fields (a raster config reads as before)."""
         d = asdict(self)
         d["encoder_channels"] = list(self.encoder_channels)
+        d["camera_channels"] = list(self.camera_channels)
+        if not self.camera_mode:
+            for name in CAMERA_FIELDS:
+                d.pop(name)
         return d
 
     @classmethod
@@ -114,7 +158,7 @@ class ModelConfig:
 
 # sizes a ``model`` mapping must give as positive numbers (checked before ModelConfig divides by them)
 _POSITIVE = ("bev_height", "bev_width", "in_channels", "d_model", "n_heads", "n_dec_layers", "ffn_dim", "n_lon",
-             "n_lat", "n_segments", "n_pieces", "bev_resolution", "pe_min_period", "pe_max_period")
+             "n_lat", "n_segments", "n_pieces", "bev_resolution", "pe_min_period", "pe_max_period", "camera_features")
 
 
 def check_model_values(m: dict) -> None:

@@ -57,16 +57,17 @@ class MultiPark(nn.Module):
         self.decoder = SegmentDecoder(config)
 
     # ------------------------------------------------------------------ building blocks
-    def encode(self, bev: Tensor, target_pose: Tensor) -> dict[str, Tensor]:
-        """``(B, 3, H, W)`` rasters and ``(B, 3)`` target pose -> scene dict (see :class:`SceneEncoder`)."""
-        return self.encoder(bev, target_pose)
+    def encode(self, bev: Tensor, target_pose: Tensor, images: Tensor | None = None) -> dict[str, Tensor]:
+        """``(B, 3, H, W)`` rasters and ``(B, 3)`` target pose (camera mode: and ``(B, C, 3, H_img, W_img)``
+        images) -> scene dict (see :class:`SceneEncoder`)."""
+        return self.encoder(bev, target_pose, images)
 
     def decode(self, scene: dict[str, Tensor], starts: Tensor) -> dict[str, Tensor]:
         """``(B, S, 3)`` start poses -> per-query chunks, scores, validity (see :class:`SegmentDecoder`)."""
         return self.decoder(scene, starts)
 
     def forward(self, bev: Tensor, target_pose: Tensor, starts: Tensor, rollout_top_k: int = 0,
-                rollout_include: Tensor | None = None) -> dict[str, Tensor]:
+                rollout_include: Tensor | None = None, images: Tensor | None = None) -> dict[str, Tensor]:
         """Teacher-forced decoding of given starts, plus the on-policy rollout when asked.
 
         Args:
@@ -77,13 +78,14 @@ class MultiPark(nn.Module):
                 branches per gear (:meth:`rollout`), returned under ``"rollout"``.
             rollout_include: ``(B, 2)`` first-segment query per gear row that must start a branch
                 (``-1``: none), e.g. the GT-matched winner.
+            images: camera mode only: ``(B, C, 3, H_img, W_img)`` camera images.
 
         Returns:
             ``ds`` ``(B, S, 2, N_q)``, ``kappa`` ``(B, S, 2, N_q, N_p)``, ``score_logits`` and
             ``valid_logits`` ``(B, S, 2, N_q)``, ``occ_logits`` and ``psd_logits`` ``(B, H, W)``,
             and ``rollout`` (a dict, see :meth:`rollout`) when ``rollout_top_k > 0``.
         """
-        scene = self.encode(bev, target_pose)
+        scene = self.encode(bev, target_pose, images)
         out = self.decode(scene, starts)
         out["occ_logits"], out["psd_logits"] = scene["occ_logits"], scene["psd_logits"]
         if rollout_top_k > 0:
@@ -192,7 +194,8 @@ class MultiPark(nn.Module):
         return out
 
     @torch.no_grad()
-    def generate(self, bev: Tensor, target_pose: Tensor, top_k: int = 1) -> dict[str, Tensor]:
+    def generate(self, bev: Tensor, target_pose: Tensor, top_k: int = 1,
+                 images: Tensor | None = None) -> dict[str, Tensor]:
         """Plan: candidate paths for a batch of scenes, best first.
 
         Call ``model.eval()`` first (dropout). ``K = 2 * top_k`` candidates per scene.
@@ -201,13 +204,14 @@ class MultiPark(nn.Module):
             bev: ``(B, 3, H, W)``.
             target_pose: ``(B, 3)``.
             top_k: first-segment branches per gear (1 gives the two chains of the paper).
+            images: camera mode only: ``(B, C, 3, H_img, W_img)`` camera images.
 
         Returns:
             The :meth:`rollout` dict sorted by decreasing ``log_score`` along ``K``, with
             ``final_pose`` yaw wrapped to ``[-pi, pi)`` and ``score`` ``(B, K)``, the candidates'
             softmax-normalised probabilities.
         """
-        out = self.rollout(self.encode(bev, target_pose), top_k)
+        out = self.rollout(self.encode(bev, target_pose, images), top_k)
         order = out["log_score"].argsort(dim=-1, descending=True)
         for name, v in out.items():
             idx = order.view(order.shape + (1,) * (v.dim() - 2)).expand_as(v)

@@ -6,6 +6,11 @@ encodings (added to the keys only, DETR-style) are the fixed 2-D sinusoids of ea
 centre expressed in the target slot frame; the target token's is the encoding of the
 target frame's origin. Channel switches ``use_occ`` / ``use_psd`` zero an input channel
 (the paper's perception ablations), for training and inference alike.
+
+In camera mode (``ModelConfig.input_mode = "camera"``) the BEV encoder reads the camera front
+end's BEV features (:class:`multipark.model.camera_encoder.CameraBEV`) and the raster's target
+channel beside them; the OCC and PSD channels of the rasters are never read, so the OCC / PSD
+heads perceive from the images alone.
 """
 
 from __future__ import annotations
@@ -27,7 +32,13 @@ class SceneEncoder(nn.Module):
     def __init__(self, config: ModelConfig) -> None:
         super().__init__()
         self.config = config
-        self.bev_encoder = BEVEncoder(config)
+        if config.camera_mode:
+            from multipark.model.camera_encoder import CameraBEV
+
+            self.camera = CameraBEV(config)
+            self.bev_encoder = BEVEncoder(config, in_channels=config.camera_features + 1)
+        else:
+            self.bev_encoder = BEVEncoder(config)
         self.proj = nn.Conv2d(config.encoder_channels[-1], config.d_model, 1)
         self.target_embed = PoseEmbedding(config.d_model, config.pe_min_period, config.pe_max_period)
         self.target_type = nn.Parameter(torch.zeros(config.d_model))
@@ -55,12 +66,22 @@ class SceneEncoder(nn.Module):
         y = cfg.bev_y_max - (j + 0.5) * cell
         return torch.stack(torch.meshgrid(x, y, indexing="ij"), dim=-1).reshape(-1, 2)
 
-    def forward(self, bev: Tensor, target_pose: Tensor) -> dict[str, Tensor]:
+    def bev_input(self, bev: Tensor, images: Tensor | None) -> Tensor:
+        """What the BEV encoder reads: the rasters (channels switched off zeroed), or in camera mode
+        ``(B, camera_features + 1, H, W)``, the camera features and the target channel."""
+        if not self.config.camera_mode:
+            return self.mask_channels(bev)
+        if images is None:
+            raise ValueError("a camera-mode model needs images (B, C, 3, H, W)")
+        return torch.cat([self.camera(images), bev[:, TARGET:TARGET + 1].to(torch.float32)], dim=1)
+
+    def forward(self, bev: Tensor, target_pose: Tensor, images: Tensor | None = None) -> dict[str, Tensor]:
         """Encode a scene.
 
         Args:
-            bev: ``(B, 3, H, W)`` rasters [occ, psd, target].
+            bev: ``(B, 3, H, W)`` rasters [occ, psd, target] (camera mode: only the target channel is read).
             target_pose: ``(B, 3)`` target rear-axle pose in the ego frame.
+            images: camera mode only: ``(B, C, 3, H_img, W_img)`` camera images (uint8, or floats in [0, 1]).
 
         Returns:
             ``memory`` ``(B, T, D)`` tokens (``T = h*w + 1``, the target token last),
@@ -68,7 +89,7 @@ class SceneEncoder(nn.Module):
             ``occ_logits`` / ``psd_logits`` ``(B, H, W)``.
         """
         cfg = self.config
-        enc = self.bev_encoder(self.mask_channels(bev))
+        enc = self.bev_encoder(self.bev_input(bev, images))
         feats = self.proj(enc["features"])  # (B, D, h, w)
         b, d, h, w = feats.shape
         cells = feats.flatten(2).transpose(1, 2)  # (B, h*w, D)

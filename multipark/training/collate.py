@@ -11,7 +11,8 @@ REQUIRED_KEYS = ("bev", "occ_gt", "psd_gt", "target_pose", "gt_gear", "gt_ds", "
 def collate(samples: list[dict[str, torch.Tensor]]) -> dict[str, torch.Tensor]:
     """Stack a list of samples into a batch dict; every sample must carry the contract's keys.
 
-    Extra keys are stacked when they are tensors of equal shape, else kept as lists.
+    Extra keys are stacked when they are tensors of equal shape, else kept as lists: a camera-mode
+    sample's ``images`` ``(C, 3, H, W)`` uint8 become the batch's ``(B, C, 3, H, W)``.
 
     Raises:
         KeyError: a sample lacks a required key.

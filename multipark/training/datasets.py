@@ -43,6 +43,10 @@ def data_recipes(config: TrainConfig):
 def prepare_data(config: TrainConfig, report: bool = True):
     """Build (or complete) the datasets of ``config.data`` and open them: ``(train, val or None)``.
 
+    A camera-mode model (``model.input_mode: camera``) also gets each dataset's camera images,
+    rendered first where missing (``DIR/cameras``, the model's ``camera_rig``; resumable), and its
+    items carry them (``images``).
+
     ``report``: name the folders on stdout (off in all but one of several training processes).
     """
     from multipark.data.features import bev_config_of
@@ -50,17 +54,32 @@ def prepare_data(config: TrainConfig, report: bool = True):
     from multipark.dataset.torch_dataset import ShardDataset
 
     d = config.data
+    m = config.model
     train_cfg, val_cfg = data_recipes(config)
     if report:
         sys.stdout.write(f"training data: {d.train_dir}\n")
     build_dataset(d.train_dir, train_cfg, workers=d.workers)
-    m = config.model
-    opts = dict(bev=bev_config_of(m), max_segments=m.n_segments, pieces=m.n_pieces, max_points=d.max_points)
+    _render_cameras(config, d.train_dir, report)
+    opts = dict(bev=bev_config_of(m), max_segments=m.n_segments, pieces=m.n_pieces, max_points=d.max_points,
+                images=m.camera_mode)
     train = ShardDataset(d.train_dir, kinds=d.kinds, cache=True, **opts)
     val = None
     if val_cfg is not None:
         if report:
             sys.stdout.write(f"validation data: {d.val_dir}\n")
         build_dataset(d.val_dir, val_cfg, workers=d.workers, validation=True)
+        _render_cameras(config, d.val_dir, report)
         val = ShardDataset(d.val_dir, kinds=("full",), **opts)
     return train, val
+
+
+def _render_cameras(config: TrainConfig, folder: str, report: bool) -> None:
+    """Render a dataset folder's missing camera images for a camera-mode model (nothing in raster mode)."""
+    m = config.model
+    if not m.camera_mode:
+        return
+    from multipark.dataset.camera_engine import build_camera_data
+
+    if report:
+        sys.stdout.write(f"camera images: {Path(folder) / 'cameras'} (rig {m.camera_rig})\n")
+    build_camera_data(folder, rig=m.camera_rig, workers=config.data.workers, progress=report and config.progress)

@@ -28,6 +28,12 @@ def trim_segments(batch: dict) -> dict:
     return {k: (v[:, :keep] if k in SEGMENT_KEYS else v) for k, v in batch.items()}
 
 
+def image_inputs(batch: dict) -> dict:
+    """The model's camera input of a batch: ``{"images": (B, C, 3, H, W)}`` when the batch has images
+    (a camera-mode dataset, ``ShardDataset(images=True)``), else nothing."""
+    return {"images": batch["images"]} if "images" in batch else {}
+
+
 def compute_losses(model: nn.Module, criterion: MultiParkCriterion, anchors: AnchorSet, batch: dict,
                    stage: int, jitter: bool = False) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
     """Forward pass and losses of a batch.
@@ -39,6 +45,8 @@ def compute_losses(model: nn.Module, criterion: MultiParkCriterion, anchors: Anc
 
     A baseline's criterion (:class:`~multipark.model.baselines.path_criterion.PathCriterion`)
     names the model's inputs itself and needs no segment targets.
+
+    A batch with ``images`` (camera mode) hands them to the model (:func:`image_inputs`).
 
     Args:
         model: :class:`MultiPark` (or a baseline) or its DistributedDataParallel wrapper.
@@ -55,7 +63,7 @@ def compute_losses(model: nn.Module, criterion: MultiParkCriterion, anchors: Anc
     targets = build_targets(batch, anchors, (cfg.stop_jitter_pos, cfg.stop_jitter_yaw) if jitter else (0.0, 0.0))
     top_k = min(cfg.rollout_top_k, anchors.pad_index) if criterion.use_outcome(stage) else 0
     outputs = model(batch["bev"], batch["target_pose"], targets.starts, rollout_top_k=top_k,
-                    rollout_include=targets.first_include if top_k else None)
+                    rollout_include=targets.first_include if top_k else None, **image_inputs(batch))
     losses = criterion(outputs, batch, targets, stage)
     return criterion.total(losses, stage), losses
 

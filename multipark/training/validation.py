@@ -32,7 +32,7 @@ from multipark.model.criterion import MultiParkCriterion
 from multipark.model.multipark_model import MultiPark
 from multipark.model.pose_ops import angle_diff
 from multipark.training.collate import collate, to_device
-from multipark.training.step import compute_losses
+from multipark.training.step import compute_losses, image_inputs
 
 ValHook = Callable[[dict[str, np.ndarray]], dict[str, float]]
 COLLISION_DEPTH = 0.01  # EC-ESDF below minus this counts as a collision [m]
@@ -60,7 +60,7 @@ def rollout_dataset(model: MultiPark, criterion: MultiParkCriterion, anchors: An
         b = batch["bev"].shape[0]
         total, _ = compute_losses(model, criterion, anchors, batch, stage=1)
         loss_sum += float(total) * b
-        out = model.generate(batch["bev"], batch["target_pose"], top_k=top_k)
+        out = model.generate(batch["bev"], batch["target_pose"], top_k=top_k, **image_inputs(batch))
         bb, k = out["gear"].shape[:2]
         d = criterion.esdf.at_poses(out["waypoints"].reshape(bb, k, -1, 3), batch["obstacle_points"],
                                     batch["obstacle_mask"])  # (B, K, P, M)

@@ -1,0 +1,89 @@
+"""The camera front end (``ModelConfig.input_mode = "camera"``): surround-view images -> BEV features.
+
+Paper §Unified BEV Representation: images -> EfficientNet -> IPM with the cameras' intrinsics
+and extrinsics -> a BEV feature map. Here: each camera's image goes through the shared
+:class:`~multipark.model.camera_backbone.ImageBackbone` (trained from scratch), its features are
+sampled onto the BEV grid through the rig's calibration (:class:`~multipark.model.camera_ipm.IPMSampler`,
+grids built once from the rig file named by ``ModelConfig.camera_rig``) and merged over the
+cameras. The result enters the same BEV encoder as the rasters do in raster mode, with the
+target-slot channel (the user's pick, not perception) beside it; the encoder's OCC and PSD
+heads then predict from images alone (:class:`multipark.model.scene_encoder.SceneEncoder`).
+
+History frames: the paper feeds ``t`` past frames. This front end sees one frame, the one at
+the planning start. The data engine's samples are static scenes seen from single start poses;
+there is no recorded drive whose past frames would align with a sample, and rendering past
+frames means choosing a past trajectory the sample does not have (the expert path leads away
+from the start, not to it). In a static scene past frames add coverage of what the cameras no
+longer see rather than motion; the planner replans from each new frame. Past frames would enter
+as more images per sample, warped by the ego motion into the current BEV grid before the merge.
+
+Images: ``(B, C, 3, H, W)``, uint8 (0 … 255) or floating point in ``[0, 1]``, cameras in rig order,
+every camera of one size.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import Tensor, nn
+
+from multipark.bev.config import BEVConfig
+from multipark.camera.ipm import build_ipm
+from multipark.camera.rig import Rig, load_rig
+from multipark.model.camera_backbone import STRIDE, ImageBackbone
+from multipark.model.camera_ipm import IPMSampler
+from multipark.model.config import ModelConfig
+
+IMAGE_MEAN, IMAGE_STD = 0.45, 0.25  # of the renderer's images, roughly: inputs near zero mean, unit spread
+
+
+def model_bev_config(config: ModelConfig) -> BEVConfig:
+    """The BEV extent of a model config (its ``bev_*`` fields)."""
+    m = config
+    return BEVConfig(x_min=m.bev_x_max - m.bev_height * m.bev_resolution, x_max=m.bev_x_max,
+                     y_min=m.bev_y_max - m.bev_width * m.bev_resolution, y_max=m.bev_y_max,
+                     resolution=m.bev_resolution)
+
+
+def backbone_shape(height: int, width: int) -> tuple[int, int]:
+    """The backbone's output ``(h, w)`` for ``height`` x ``width`` images (two stride-2 steps, each rounding up)."""
+    return (math.ceil(math.ceil(height / 2) / 2), math.ceil(math.ceil(width / 2) / 2))
+
+
+class CameraBEV(nn.Module):
+    """Surround-view images -> ``(B, camera_features, H_bev, W_bev)`` BEV features (module docstring).
+
+    Args:
+        config: the model config (camera fields, BEV extent).
+        rig: the camera rig; default: the one ``config.camera_rig`` names.
+
+    Raises:
+        ValueError: cameras of different image sizes.
+    """
+
+    def __init__(self, config: ModelConfig, rig: Rig | None = None) -> None:
+        super().__init__()
+        rig = rig if rig is not None else load_rig(config.camera_rig)
+        shapes = {c.shape for c in rig.cameras}
+        if len(shapes) != 1:
+            raise ValueError(f"the rig's cameras differ in image size ({sorted(shapes)}); a batch stacks them")
+        self.image_shape: tuple[int, int] = shapes.pop()
+        self.camera_names: tuple[str, ...] = rig.names
+        self.backbone = ImageBackbone(config)
+        ipm = build_ipm(rig, model_bev_config(config))
+        self.ipm = IPMSampler(ipm, STRIDE, backbone_shape(*self.image_shape), config.camera_merge)
+
+    def normalise(self, images: Tensor) -> Tensor:
+        """``(..., 3, H, W)`` uint8 or ``[0, 1]`` floats -> float32, about zero mean and unit spread."""
+        x = images.float() / 255.0 if images.dtype == torch.uint8 else images.float()
+        return (x - IMAGE_MEAN) / IMAGE_STD
+
+    def forward(self, images: Tensor) -> Tensor:
+        """``(B, C, 3, H, W)`` images -> ``(B, F, H_bev, W_bev)`` BEV features."""
+        b, c = images.shape[:2]
+        if c != len(self.camera_names) or tuple(images.shape[2:]) != (3, *self.image_shape):
+            raise ValueError(f"expected images (B, {len(self.camera_names)}, 3, {self.image_shape[0]}, "
+                             f"{self.image_shape[1]}), got {tuple(images.shape)}")
+        feats = self.backbone(self.normalise(images).flatten(0, 1))  # (B * C, F, h, w)
+        return self.ipm(feats.unflatten(0, (b, c)))

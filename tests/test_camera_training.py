@@ -1,0 +1,46 @@
+"""A camera-mode config trains: dataset, camera images, items with images, a few optimizer steps, validation."""
+
+from __future__ import annotations
+
+import csv
+import math
+
+import torch
+
+from multipark.model import LossConfig
+from multipark.model.load import load_model
+from multipark.training import NoiseConfig, TrainConfig, train
+from multipark.training.datasets import prepare_data
+from tests.camera_helpers import write_tiny_rig
+from tests.test_model_batches import tiny_config
+
+
+def test_a_camera_mode_config_trains_a_few_steps(tmp_path):
+    recipe = tmp_path / "recipe.yaml"
+    recipe.write_text("dataset:\n  scenes: 2\n  seed: 5\n  shard_size: 2\n  difficulty_mix: {normal: 1.0}\n"
+                      "  type_mix: {perpendicular: 1.0}\n  along_starts: 0\n")
+    model = tiny_config(input_mode="camera", camera_rig=str(write_tiny_rig(tmp_path)), camera_channels=(8, 8, 16),
+                        camera_features=8, bev_height=40, bev_width=32, bev_resolution=0.8, bev_x_max=16.0,
+                        bev_y_max=12.8)
+    cfg = TrainConfig(model=model, loss=LossConfig(rollout_top_k=1), noise=NoiseConfig(), batch_size=2,
+                      stage1_steps=2, stage2_steps=1, warmup_steps=0, log_every=1, val_every=0, val_max_samples=2,
+                      ckpt_every=100, progress=False, num_threads=1,
+                      data=dict(train_dir=str(tmp_path / "train"), train_dataset=str(recipe),
+                                val_dir=str(tmp_path / "val"), val_scenes=1, workers=1, max_points=64))
+    train_set, val_set = prepare_data(cfg, report=False)
+    assert (tmp_path / "train" / "cameras" / "shard-00000.zip").exists()
+    assert (tmp_path / "val" / "cameras" / "shard-00000.zip").exists()
+    item = train_set[0]
+    assert item["images"].shape == (4, 3, 24, 40) and item["images"].dtype == torch.uint8
+    final = train(cfg, train_set, val_set, tmp_path / "run")
+    with open(tmp_path / "run" / "train.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["stage"]) for r in rows] == [1, 1, 2]
+    assert all(math.isfinite(float(r["loss"])) and math.isfinite(float(r["loss_occ"])) for r in rows)
+    with open(tmp_path / "run" / "val.csv", newline="") as f:
+        assert math.isfinite(float(next(csv.DictReader(f))["val_loss"]))
+    loaded = load_model(final)
+    assert loaded.config.camera_mode and loaded.config == model
+    batch = {k: v.unsqueeze(0) for k, v in item.items()}
+    out = loaded.model(batch["bev"], batch["target_pose"], torch.zeros(1, 1, 3), images=batch["images"])
+    assert out["occ_logits"].shape == (1, model.bev_height, model.bev_width)
