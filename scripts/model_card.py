@@ -2,8 +2,12 @@
 
     python scripts/model_card.py --run runs/multipark --weights multipark/assets/multipark_default.pt \
         --suites runs/suites --fresh runs/fresh --dlp ../shared/data/dlp_dev.json \
-        --compare runs/multipark/stage1.pt --compare-label "stage 1 only" --workers 2 \
-        --out multipark/assets/MODEL_CARD.md
+        --compare runs/multipark/weights.pt --compare-label "with 300 argmax-finetuning steps" --workers 2 \
+        --note "..." --out multipark/assets/MODEL_CARD.md
+
+(the shipped card: the default config's weights, and the weights of a run with ``stage2_steps: 300``
+beside them; its note says how they relate; ``runs/fresh``: ``multipark scenes --difficulty D
+--type mixed --count 200 --seed 5150 --out runs/fresh/test-D.json`` for each difficulty).
 
 ``--fresh`` names a second folder of ``test-*.json`` suites drawn with another seed (``multipark
 scenes --type mixed --seed S``), scored like the fixed ones, so that a figure tuned to the fixed
@@ -159,6 +163,9 @@ def main() -> None:
     steps = [int(r["step"]) for r in rows]
     sec = [float(r["sec_per_step"]) for r in rows]
     train_s = float(sum(s * (b - a) for s, a, b in zip(sec[1:], steps[:-1], steps[1:])) + sec[0] * steps[0])
+    stage = [int(float(r["stage"])) for r in rows]
+    stage_min = {k: (sum(s * (b - a) for s, a, b, g in zip(sec[1:], steps[:-1], steps[1:], stage[1:]) if g == k)
+                     + (sec[0] * steps[0] if stage[0] == k else 0.0)) / 60 for k in (1, 2)}
     config = yaml.safe_load(open(run / "config.yaml"))
     ds = dataset_stats(config["data"]["train_dir"])
     n_params = sum(p.numel() for p in LearnedPlanner(Path(args.weights)).model.parameters())
@@ -168,7 +175,9 @@ def main() -> None:
              "This card is written by `scripts/model_card.py`; regenerate it, never edit it.", "",
              "## How it was made", "", f"    {args.train_command}", "",
              f"- Config: `multipark/configs/multipark_cpu.yaml` ({config['stage1_steps']} teacher-forcing steps + "
-             f"{config['stage2_steps']} argmax-finetuning steps at batch {config['batch_size']}, seed "
+             f"{config['stage2_steps']} argmax-finetuning steps at global batch "
+             f"{config['batch_size'] * config.get('processes', 1)} ({config.get('processes', 1)} process(es) x "
+             f"{config['batch_size']}), seed "
              f"{config['seed']}); {n_params:,} parameters.",
              f"- Data: `multipark/configs/dataset_default.yaml` — {ds['scenes']} generated scenes (seed "
              f"{json.load(open(Path(config['data']['train_dir']) / 'dataset.json'))['config']['seed']}), "
@@ -177,7 +186,8 @@ def main() -> None:
              f"along-path starts {ds['kinds']['along']}).",
              f"- Training time: {train_s / 60:.1f} min of optimizer steps (data generation excluded) on "
              f"{platform.machine()} with {torch.get_num_threads()} inference thread(s) here; "
-             f"training threads: {config['num_threads']}.", ""] + ([args.note, ""] if args.note else []) + [
+             f"training: {config.get('processes', 1)} process(es) of {config['num_threads']} thread(s); stage 1 "
+             f"{stage_min[1]:.1f} min, stage 2 {stage_min[2]:.1f} min.", ""] + ([args.note, ""] if args.note else []) + [
              "## Metrics", "",
              "Fixed test suites (`multipark suites`, 200 scenes per difficulty, seed 1001, mixed slot types, never "
              "trained on) and the 125 real Dragon Lake Parking scenes (`dlp`), scored by `multipark evaluate` "

@@ -1,8 +1,11 @@
 # MultiPark, default CPU configuration: the one the shipped checkpoint is trained with.
 #   multipark train --config multipark_cpu --out runs/multipark --export multipark/assets/multipark_default.pt
 # builds the default dataset (multipark/configs/dataset_default.yaml) and the validation set when
-# missing, then trains on 2 CPU threads: 7000 steps of teacher forcing at batch 16,
-# then 400 steps of argmax finetuning (stage 2, outcome losses normalised as in multipark/model/outcome.py).
+# missing, then trains in 2 data-parallel processes of 1 CPU thread each (global batch 16): 11000 steps of
+# teacher forcing (68 minutes of optimizer steps on 2 cores, multipark/assets/MODEL_CARD.md).
+# No argmax finetuning by default: 300 stage-2 steps (about 2.7 s each here: the rollout decodes up
+# to 12 segments) lowered the success on the seed-2024 tuning set (complex 0.83 -> 0.75, collisions
+# 0.07 -> 0.15; overall 0.78 -> 0.76); stage2_steps: 300 trains them (the card's comparison rows).
 # Every field is documented in multipark/training/config.py, multipark/training/data_spec.py,
 # multipark/model/config.py, multipark/model/loss_config.py and multipark/training/perception_noise.py.
 data:
@@ -28,11 +31,12 @@ model:
   ffn_dim: 256
   dropout: 0.1
   attn_dropout: 0.0
+  encoder_bf16: true       # the BEV encoder under bfloat16 autocast (docs/benchmarks/train.md)
   pe_min_period: 1.0
   pe_max_period: 200.0
   n_lon: 3
   n_lat: 5
-  n_segments: 8
+  n_segments: 12           # the dataset keeps expert paths of up to 12 gear segments
   n_pieces: 16
   ds_min: 0.02
   ds_max: 1.25
@@ -76,11 +80,12 @@ noise:
 vehicle: {}                # the default vehicle (DESIGN.md §5)
 seed: 0
 device: cpu
-num_threads: 2
-batch_size: 16
+num_threads: 1
+batch_size: 8              # per process: global batch 16
+processes: 2               # data-parallel processes (docs/benchmarks/train.md)
 num_workers: 0
-stage1_steps: 7000
-stage2_steps: 400          # 0 = ablation "w/o argmax finetuning"
+stage1_steps: 11000
+stage2_steps: 0            # > 0: argmax finetuning (the card compares 300); 0 = "w/o argmax finetuning"
 lr: 0.0005
 stage2_lr: 0.0001
 min_lr_ratio: 0.05
@@ -89,7 +94,7 @@ weight_decay: 0.01
 betas: [0.9, 0.999]
 grad_clip: 1.0
 log_every: 20
-val_every: 500
+val_every: 2000
 val_max_samples: 256
 val_batch_size: 32
 val_top_k: 1
