@@ -26,7 +26,7 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
-from machine import cpu_name  # noqa: E402  (benchmarks/machine.py, beside this script)
+from machine import cpu_name, pin_one_cpu  # noqa: E402  (benchmarks/machine.py, beside this script)
 
 from multipark.camera.jpeg import decode_jpeg, encode_jpeg  # noqa: E402
 from multipark.camera.renderer import Renderer  # noqa: E402
@@ -34,15 +34,6 @@ from multipark.camera.rig import load_rig  # noqa: E402
 from multipark.dataset.camera_files import camera_file_bytes, image_seed  # noqa: E402
 from multipark.dataset.shards import read_dataset_shard, read_manifest_digest  # noqa: E402
 from multipark.io.scene_io import scene_from_dict  # noqa: E402
-
-
-def _pin_one_cpu() -> str:
-    try:
-        cpu = min(os.sched_getaffinity(0))
-        os.sched_setaffinity(0, {cpu})
-        return f"pinned to CPU {cpu}"
-    except (AttributeError, OSError):
-        return "not pinned (no sched_setaffinity here)"
 
 
 def _samples(data: Path, count: int) -> list[tuple[int, int, dict, list[float]]]:
@@ -109,7 +100,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quality", type=int, default=90, help="JPEG quality (default 90)")
     ap.add_argument("--out", help="write the Markdown here as well")
     args = ap.parse_args(argv)
-    pinned = _pin_one_cpu()
+    pinned = pin_one_cpu()
     with tempfile.TemporaryDirectory() as tmp:
         data = Path(args.data) if args.data else _tiny_dataset(Path(tmp))
         r = measure(data, args.rig, args.count, args.quality)

@@ -26,22 +26,13 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
-from machine import cpu_name  # noqa: E402  (benchmarks/machine.py, beside this script)
+from machine import cpu_name, pin_one_cpu  # noqa: E402  (benchmarks/machine.py, beside this script)
 
 from multipark.camera.appearance import sample_appearance  # noqa: E402
 from multipark.camera.ipm import build_ipm, stitch  # noqa: E402
 from multipark.camera.renderer import Renderer, cast  # noqa: E402
 from multipark.camera.rig import load_rig  # noqa: E402
 from multipark.scenes.generator import generate_scenes  # noqa: E402
-
-
-def _pin_one_cpu() -> str:
-    try:
-        cpu = min(os.sched_getaffinity(0))
-        os.sched_setaffinity(0, {cpu})
-        return f"pinned to CPU {cpu}"
-    except (AttributeError, OSError):
-        return "not pinned (no sched_setaffinity here)"
 
 
 def _timed(fn, *args):
@@ -60,7 +51,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", help="write the Markdown here as well")
     ap.add_argument("--note", help="a line about the conditions, written under the machine line")
     args = ap.parse_args(argv)
-    pinned = _pin_one_cpu()
+    pinned = pin_one_cpu()
 
     rig = load_rig(args.rig)
     renderer = Renderer(rig)
