@@ -110,3 +110,24 @@ def test_collision_loss_per_pose_is_the_mean_over_driven_waypoints():
     total = collision_loss(esdf, wp, seg, points, pmask)
     mean = collision_loss(esdf, wp, seg, points, pmask, per_pose=True)
     assert float(total) > 0.0 and torch.allclose(mean, total / wp.shape[-2])
+
+
+def test_pair_sum_sq_equals_the_dense_sum_and_its_gradient():
+    """The pruned evaluation (pairs inside the support box only) is the dense one, value and gradient."""
+    gen = torch.Generator().manual_seed(0)
+    for mode in ("grid", "analytic"):
+        esdf = EgoESDF(OUTLINE, mode)
+        poses = (torch.randn(3, 4, 40, 3, generator=gen) * torch.tensor([3.0, 3.0, 1.5])).requires_grad_()
+        points = torch.randn(3, 70, 2, generator=gen) * 3.0
+        pmask = torch.rand(3, 70, generator=gen) > 0.2
+        weight = (torch.rand(3, 4, 40, generator=gen) > 0.3).float()
+        dense = ((esdf.at_poses(poses, points, pmask) ** 2).sum(-1) * weight).sum(-1)
+        (g_dense,) = torch.autograd.grad(dense.sum(), poses)
+        pruned = esdf.pair_sum_sq(poses, points, pmask, weight)
+        (g_pruned,) = torch.autograd.grad(pruned.sum(), poses)
+        assert float(dense.detach().max()) > 1.0  # the test has collisions to find
+        assert torch.allclose(pruned, dense, rtol=1e-5, atol=1e-4)
+        assert torch.allclose(g_pruned, g_dense, rtol=1e-5, atol=1e-5)
+        # nothing near: zeros that are still part of the graph
+        empty = esdf.pair_sum_sq(poses, points + 100.0, pmask, weight)
+        assert torch.equal(empty.detach(), torch.zeros(3, 4)) and empty.requires_grad

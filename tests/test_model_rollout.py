@@ -82,3 +82,42 @@ def test_generate_is_batched_and_deterministic():
     c = model.generate(b["bev"], b["target_pose"], top_k=2)
     assert all(torch.equal(a[k], c[k]) for k in a)
     assert not torch.is_grad_enabled() or not a["waypoints"].requires_grad
+
+
+def test_rollout_decodes_only_live_chains_with_the_same_result_and_gradient():
+    """Stopped chains and scenes are left out of the decoding; the rollout and its gradient are unchanged."""
+    from multipark.model.multipark_model import MultiPark
+
+    torch.manual_seed(3)
+    model = build_model(tiny_config(n_segments=5)).train()
+    model.decoder.valid_head.mlp[-1].bias.data.fill_(0.5)  # some scenes' chains stop early, others run on
+    model.decoder.valid_head.mlp[-1].weight.data.normal_(0.0, 3.0)
+    for m in model.modules():
+        if isinstance(m, torch.nn.Dropout):
+            m.p = 0.0
+    b = synthetic_batch(model.config, 5)
+    calls = []
+
+    def full(scene, start, rows, alive):  # the reference: decode every chain every time
+        calls.append(int(alive.sum()))
+        return MultiPark._decode_alive(model, scene, start, rows, torch.ones_like(alive))
+
+    results = []
+    for patched in (False, True):
+        model.zero_grad()
+        if patched:
+            model._decode_alive = full
+        scene = model.encode(b["bev"], b["target_pose"])
+        out = model.rollout(scene, top_k=2)
+        (out["final_pose"].sum() + out["log_score"].sum() + out["waypoints"].sum()).backward()
+        grads = torch.cat([p.grad.flatten() for p in model.parameters() if p.grad is not None])
+        results.append((out, grads))
+        if patched:
+            del model._decode_alive
+    (a, ga), (r, gr) = results
+    assert min(calls) < 20  # of 5 x 4 chains some did stop: the compact path was exercised
+    for key in ("gear", "segment_mask", "num_segments"):
+        assert torch.equal(a[key], r[key]), key
+    for key in ("ds", "kappa", "waypoints", "final_pose", "log_score"):
+        assert torch.allclose(a[key], r[key], atol=1e-5), key
+    assert torch.allclose(ga, gr, atol=1e-5)

@@ -94,6 +94,10 @@ class ShardDataset(Dataset):
     def __len__(self) -> int:
         return len(self._items)
 
+    def segment_counts(self) -> list[int]:
+        """Per item, the segments of its GT path (the length that batches are grouped by)."""
+        return [len(sol) for _, _, sol in self._items]
+
     def scene(self, ref: int):
         if ref not in self._parsed:
             self._parsed[ref] = scene_from_dict(self._scenes[ref])

@@ -90,6 +90,57 @@ class EgoESDF(nn.Module):
         out = F.grid_sample(self.grid, grid, mode="bilinear", padding_mode="zeros", align_corners=True)
         return out.reshape(body_points.shape[:-1]).to(body_points.dtype)
 
+    @property
+    def support(self) -> tuple[float, float, float, float]:
+        """``(u0, u1, v0, v1)``: the body-frame box outside which the EC-ESDF and its gradient are 0.
+
+        The grid's box (bilinear interpolation reads zeros beyond it: ``padding_mode="zeros"``,
+        and its outermost cells lie ``margin`` outside the outline, where values are 0), or the
+        outline's box in analytic mode.
+        """
+        return self.box if self.mode == "analytic" else self.bounds
+
+    def pair_sum_sq(self, poses: Tensor, points: Tensor, point_mask: Tensor, pose_weight: Tensor) -> Tensor:
+        """``Σ_i w_p · d(p, i)²`` per leading index: the same value and gradient as
+        ``(self.at_poses(poses, points, point_mask) ** 2).sum(-1) * pose_weight`` summed over poses,
+        evaluated only on the pose-point pairs inside :attr:`support`.
+
+        Nearly all pairs lie outside the footprint, where ``d`` and its gradient are exactly 0:
+        a pass without autograd finds the pairs inside the support box, and only those are
+        transformed and looked up with autograd (stage 2 otherwise spends most of its time on
+        ``B x K x P x M`` dense tensors: 8 x 6 x 204 x 512 per batch of 8).
+
+        Args:
+            poses: ``(B, K, P, 3)`` rear-axle poses.
+            points: ``(B, M, 2)``; ``point_mask`` ``(B, M)`` bool.
+            pose_weight: ``(B, K, P)`` weight of each pose (0 for poses not driven).
+
+        Returns:
+            ``(B, K)``.
+        """
+        b, k, n_p, _ = poses.shape
+        u0, u1, v0, v1 = self.support
+        reach = max(abs(u0), abs(u1)) ** 2 + max(abs(v0), abs(v1)) ** 2  # support box within this radius²
+        with torch.no_grad():
+            xy, driven = poses.detach()[..., :2], pose_weight != 0
+            big = torch.finfo(xy.dtype).max
+            lo = torch.where(driven.unsqueeze(-1), xy, big).amin(2) - reach ** 0.5  # (B, K, 2) chain boxes
+            hi = torch.where(driven.unsqueeze(-1), xy, -big).amax(2) + reach ** 0.5
+            pts = points.detach().unsqueeze(1)  # (B, 1, M, 2)
+            near = (((pts >= lo.unsqueeze(2)) & (pts <= hi.unsqueeze(2))).all(-1)
+                    & point_mask.unsqueeze(1))  # (B, K, M): points near a chain
+            cb, ck, cm = near.nonzero(as_tuple=True)  # candidate (scene, chain, point) triples
+            body = points_to_frame(poses.detach()[cb, ck], pts[cb, 0, cm].unsqueeze(1))  # (C, P, 2)
+            active = ((body[..., 0] > u0) & (body[..., 0] < u1) & (body[..., 1] > v0) & (body[..., 1] < v1)
+                      & driven[cb, ck])
+            ic, ip = active.nonzero(as_tuple=True)
+            ib, ik, im = cb[ic], ck[ic], cm[ic]
+        pair_poses = poses[ib, ik, ip]  # (A, 3), with autograd
+        d = self(points_to_frame(pair_poses, points[ib, im]))  # (A,)
+        w = pose_weight[ib, ik, ip]
+        out = poses.new_zeros(b * k) + 0.0 * poses[..., 0].sum()  # in the graph even with no active pair
+        return out.index_add(0, ib * k + ik, w * d ** 2).view(b, k)
+
     def at_poses(self, poses: Tensor, points: Tensor, point_mask: Tensor | None = None) -> Tensor:
         """EC-ESDF of ego-frame obstacle points seen from each pose's body frame.
 

@@ -153,11 +153,10 @@ class MultiPark(nn.Module):
         rec: dict[str, list[Tensor]] = {"gear": [], "ds": [], "kappa": [], "waypoints": [], "segment_mask": []}
         for j in range(cfg.n_segments):
             if j > 0:
-                d = self.decode(scene, start)
                 seg_rows = gear_row(gear)
-                logp = F.log_softmax(d["score_logits"][bi, ki, seg_rows], dim=-1)  # (B, K, N_q)
+                logp, valid_all, ds_all, kappa_all = self._decode_alive(scene, start, seg_rows, alive)
                 q = logp.argmax(-1)
-                valid_logit = _pick(d["valid_logits"], seg_rows, q)
+                valid_logit = valid_all.gather(-1, q.unsqueeze(-1)).squeeze(-1)
                 is_pad = q == pad
                 stop = alive & (is_pad | (valid_logit < 0.0))
                 stop_logp = torch.where(is_pad, logp[..., pad], F.logsigmoid(-valid_logit))
@@ -165,7 +164,8 @@ class MultiPark(nn.Module):
                 chosen_logp = logp.gather(-1, q.unsqueeze(-1)).squeeze(-1)
                 log_score = log_score + torch.where(stop, stop_logp, torch.zeros_like(stop_logp)) \
                     + torch.where(go, chosen_logp, torch.zeros_like(chosen_logp))
-                ds, kappa = _pick(d["ds"], seg_rows, q), _pick(d["kappa"], seg_rows, q)
+                ds = ds_all.gather(-1, q.unsqueeze(-1)).squeeze(-1)
+                kappa = kappa_all[bi, ki, q]
                 alive = go
             wp = integrate_chunk_torch(start, ds, kappa, gear)  # (B, K, N_p + 1, 3)
             keep = alive[..., None, None]
@@ -193,9 +193,50 @@ class MultiPark(nn.Module):
         out["branch_row"], out["branch_query"] = rows, queries
         return out
 
+    def _decode_alive(self, scene: dict[str, Tensor], start: Tensor, rows: Tensor,
+                      alive: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        """Decode the chains' next segment in their gear row, only for the scenes and chains still alive.
+
+        Scenes without a live chain are left out and each remaining scene decodes as many
+        contexts as its most alive-chained neighbour needs (its live chains first), so a
+        rollout whose chains stop early stops paying for them. Contexts are independent in the
+        decoder (self-attention within a context, cross-attention per query), so the live
+        chains' outputs are those of decoding all of them; the others are returned as zeros
+        (the rollout masks them).
+
+        Args:
+            start: ``(B, K, 3)``; rows: ``(B, K)`` gear row of each chain's segment; alive: ``(B, K)`` bool.
+
+        Returns:
+            ``logp`` ``(B, K, N_q)`` log-softmax scores, ``valid_logits`` and ``ds`` ``(B, K, N_q)``,
+            ``kappa`` ``(B, K, N_q, N_p)``.
+        """
+        b, k = alive.shape
+        if bool(alive.all()):
+            d = self.decode(scene, start)
+            bi = torch.arange(b, device=start.device)[:, None].expand(b, k)
+            ki = torch.arange(k, device=start.device)[None, :].expand(b, k)
+            return (F.log_softmax(d["score_logits"][bi, ki, rows], dim=-1), d["valid_logits"][bi, ki, rows],
+                    d["ds"][bi, ki, rows], d["kappa"][bi, ki, rows])
+        sb = alive.any(1).nonzero().squeeze(1)  # (B',) scenes with a live chain
+        n = max(int(alive.sum(1).max()), 1)
+        order = torch.argsort((~alive[sb]).to(torch.int8), dim=1, stable=True)[:, :n]  # (B', n) live chains first
+        sub = {key: v[sb] for key, v in scene.items() if isinstance(v, Tensor) and v.shape[:1] == (b,)}
+        bs = sb[:, None].expand_as(order)
+        d = self.decode(sub, start[bs, order])
+        bj = torch.arange(len(sb), device=start.device)[:, None].expand_as(order)
+        kj = torch.arange(n, device=start.device)[None, :].expand_as(order)
+        r = rows[bs, order]
+        nq, npc = d["ds"].shape[-1], d["kappa"].shape[-1]
+        logp = start.new_zeros(b, k, nq).index_put((bs, order), F.log_softmax(d["score_logits"][bj, kj, r], dim=-1))
+        valid = start.new_zeros(b, k, nq).index_put((bs, order), d["valid_logits"][bj, kj, r])
+        ds = start.new_zeros(b, k, nq).index_put((bs, order), d["ds"][bj, kj, r])
+        kappa = start.new_zeros(b, k, nq, npc).index_put((bs, order), d["kappa"][bj, kj, r])
+        return logp, valid, ds, kappa
+
     @torch.no_grad()
-    def generate(self, bev: Tensor, target_pose: Tensor, top_k: int = 1,
-                 images: Tensor | None = None) -> dict[str, Tensor]:
+    def generate(self, bev: Tensor, target_pose: Tensor, top_k: int = 1, images: Tensor | None = None,
+                 scene: dict[str, Tensor] | None = None) -> dict[str, Tensor]:
         """Plan: candidate paths for a batch of scenes, best first.
 
         Call ``model.eval()`` first (dropout). ``K = 2 * top_k`` candidates per scene.
@@ -205,13 +246,14 @@ class MultiPark(nn.Module):
             target_pose: ``(B, 3)``.
             top_k: first-segment branches per gear (1 gives the two chains of the paper).
             images: camera mode only: ``(B, C, 3, H_img, W_img)`` camera images.
+            scene: the :meth:`encode` output of these inputs, when the caller has it already.
 
         Returns:
             The :meth:`rollout` dict sorted by decreasing ``log_score`` along ``K``, with
             ``final_pose`` yaw wrapped to ``[-pi, pi)`` and ``score`` ``(B, K)``, the candidates'
             softmax-normalised probabilities.
         """
-        out = self.rollout(self.encode(bev, target_pose, images), top_k)
+        out = self.rollout(self.encode(bev, target_pose, images) if scene is None else scene, top_k)
         order = out["log_score"].argsort(dim=-1, descending=True)
         for name, v in out.items():
             idx = order.view(order.shape + (1,) * (v.dim() - 2)).expand_as(v)

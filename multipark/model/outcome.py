@@ -57,6 +57,5 @@ def collision_loss(esdf: EgoESDF, waypoints: Tensor, segment_mask: Tensor, point
     b, k = waypoints.shape[:2]
     poses = waypoints.reshape(b, k, -1, 3)
     mask = segment_mask.unsqueeze(-1).expand(waypoints.shape[:-1]).reshape(b, k, -1).to(poses.dtype)
-    d = esdf.at_poses(poses, points, point_mask)  # (B, K, P, M)
-    total = ((d ** 2).sum(-1) * mask).sum(-1)
+    total = esdf.pair_sum_sq(poses, points, point_mask, mask)  # = ((at_poses(...)**2).sum(-1) * mask).sum(-1)
     return total / mask.sum(-1).clamp(min=1.0) if per_pose else total

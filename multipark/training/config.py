@@ -34,6 +34,7 @@ class TrainConfig:
     batch_size: int = 16  # samples per process and step (global batch = this x world size)
     processes: int = 1  # data-parallel processes `multipark train` starts on this machine (torch.distributed.run)
     num_workers: int = 0  # DataLoader worker processes
+    length_grouping: int = 0  # > 0: batch samples of similar segment counts, sorted within windows of this many global batches (multipark/training/batching.py); 0: random batches
     stage1_steps: int = 5000  # teacher-forcing steps (paper Eq. 7)
     stage2_steps: int = 800  # argmax-finetuning steps (Eq. 8); 0 = ablation "w/o argmax finetuning"
     lr: float = 5e-4  # peak AdamW learning rate of stage 1
@@ -126,7 +127,7 @@ class TrainConfig:
 
 # smallest allowed values of the counting fields (the step counts and batch_size are checked above)
 _AT_LEAST = {"log_every": 1, "ckpt_every": 1, "val_batch_size": 1, "val_top_k": 1, "val_every": 0,
-             "val_max_samples": 0, "warmup_steps": 0, "num_threads": 0, "num_workers": 0, "seed": 0,
+             "val_max_samples": 0, "warmup_steps": 0, "num_threads": 0, "num_workers": 0, "length_grouping": 0, "seed": 0,
              "processes": 1}
 
 

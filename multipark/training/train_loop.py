@@ -27,6 +27,7 @@ from multipark.model.build import build_anchors, build_criterion, build_model
 from multipark.model.criterion import HEATMAP_KEYS, IMITATION_KEYS, OUTCOME_KEYS
 from multipark.training import distributed as ddp
 from multipark.training.checkpoint import load_checkpoint, rng_state, save_checkpoint, set_rng_state
+from multipark.training.batching import length_grouped_batches
 from multipark.training.collate import collate, to_device
 from multipark.training.config import TrainConfig, save_config
 from multipark.training.logger import TrainLogger
@@ -55,12 +56,16 @@ def make_optimizer(model: torch.nn.Module, config: TrainConfig) -> torch.optim.A
 
 def epoch_loader(dataset: Dataset, config: TrainConfig, epoch: int, skip: int, info: ddp.DistInfo) -> DataLoader:
     """This rank's batches of ``epoch`` (a seeded permutation), the first ``skip`` left out."""
-    sampler = DistributedSampler(dataset, num_replicas=info.world_size, rank=info.rank, shuffle=True,
-                                 seed=config.seed, drop_last=True)
-    sampler.set_epoch(epoch)
-    order = list(sampler)
     bs = config.batch_size
-    batches = [order[i:i + bs] for i in range(0, len(order) - bs + 1, bs)][skip:]
+    if config.length_grouping > 0 and hasattr(dataset, "segment_counts"):
+        batches = length_grouped_batches(dataset.segment_counts(), bs, info.world_size, info.rank, config.seed,
+                                         epoch, config.length_grouping)[skip:]
+    else:
+        sampler = DistributedSampler(dataset, num_replicas=info.world_size, rank=info.rank, shuffle=True,
+                                     seed=config.seed, drop_last=True)
+        sampler.set_epoch(epoch)
+        order = list(sampler)
+        batches = [order[i:i + bs] for i in range(0, len(order) - bs + 1, bs)][skip:]
     gen = torch.Generator().manual_seed(config.seed * 100003 + epoch)  # worker seeds: not from the global RNG
     return DataLoader(dataset, batch_sampler=batches, collate_fn=collate, num_workers=config.num_workers,
                       generator=gen, pin_memory=False)
