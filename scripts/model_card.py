@@ -2,12 +2,13 @@
 
     python scripts/model_card.py --run runs/multipark --weights multipark/assets/multipark_default.pt \
         --suites runs/suites --fresh runs/fresh --dlp ../shared/data/dlp_dev.json \
-        --compare runs/multipark/weights.pt --compare-label "with 300 argmax-finetuning steps" --workers 2 \
-        --note "..." --out multipark/assets/MODEL_CARD.md
+        --perception-errors perception_errors --workers 2 --note "..." --out multipark/assets/MODEL_CARD.md
 
-(the shipped card: the default config's weights, and the weights of a run with ``stage2_steps: 300``
-beside them; its note says how they relate; ``runs/fresh``: ``multipark scenes --difficulty D
---type mixed --count 200 --seed 5150 --out runs/fresh/test-D.json`` for each difficulty).
+(the shipped card: the default config's weights, with the test-time perception errors row; its note
+says how the weights relate to the command; ``runs/fresh``: ``multipark scenes --difficulty D --type
+mixed --count 200 --seed S --out runs/fresh/test-D.json`` for each difficulty, with a seed no earlier
+card looked at; the card names the folder). ``--compare CKPT --compare-label L`` scores a second
+checkpoint beside the shipped one.
 
 ``--fresh`` names a second folder of ``test-*.json`` suites drawn with another seed (``multipark
 scenes --type mixed --seed S``), scored like the fixed ones, so that a figure tuned to the fixed
@@ -46,6 +47,7 @@ from multipark.planner.beam import BeamConfig
 from multipark.planner.learned import LearnedPlanner
 from multipark.planner.run import plan_scenes
 from multipark.scenes.levels import GENERATED_SLOT_TYPES as SLOT_TYPES
+from multipark.training.perception_noise import load_noise_config
 
 BEAM = BeamConfig()  # the sizes `multipark plan` uses by default
 
@@ -116,6 +118,9 @@ def main() -> None:
     ap.add_argument("--compare", default="", help="another checkpoint to score beside the shipped one")
     ap.add_argument("--compare-label", default="compare")
     ap.add_argument("--top-k", type=int, default=4, help="first-segment branches per gear (as `multipark plan`)")
+    ap.add_argument("--perception-errors", default="",
+                    help="also score the shipped planner on rasters with these test-time perception errors "
+                         "(a noise config, e.g. perception_errors: multipark/configs/perception_errors.yaml)")
     ap.add_argument("--note", default="", help="a paragraph on how the shipped weights relate to the command")
     ap.add_argument("--train-command", default="multipark train --config multipark_cpu --out runs/multipark "
                                                 "--export multipark/assets/multipark_default.pt")
@@ -132,17 +137,22 @@ def main() -> None:
     # it (beam decoding), the same weights with the paper's rollout (with and without the safety
     # selection: the latter is the network's own choice), and the comparison checkpoint both ways
     w = Path(args.weights)
-    models = [("shipped", "shipped", w, "beam", "safety"),
-              ("shipped, rollout", "shipped-rollout", w, "rollout", "safety"),
-              ("shipped, rollout, best score", "shipped-score", w, "rollout", "score")]
+    errors = load_noise_config(args.perception_errors) if args.perception_errors else None
+    models = [("shipped", "shipped", w, "beam", "safety", None),
+              ("shipped, rollout", "shipped-rollout", w, "rollout", "safety", None),
+              ("shipped, rollout, best score", "shipped-score", w, "rollout", "score", None)]
+    if errors is not None:
+        models += [("shipped, perception errors", "shipped-perr", w, "beam", "safety", errors)]
     if args.compare:
-        models += [(args.compare_label, "compare", Path(args.compare), "beam", "safety"),
-                   (f"{args.compare_label}, rollout", "compare-rollout", Path(args.compare), "rollout", "safety")]
+        models += [(args.compare_label, "compare", Path(args.compare), "beam", "safety", None),
+                   (f"{args.compare_label}, rollout", "compare-rollout", Path(args.compare), "rollout", "safety",
+                    None)]
     table = {}
     per_scene = {}
     timing = {}
-    for label, tag, ckpt, decoding, selection in models:
-        planner = LearnedPlanner(ckpt, top_k=args.top_k, selection=selection, decoding=decoding)
+    for label, tag, ckpt, decoding, selection, perception in models:
+        planner = LearnedPlanner(ckpt, top_k=args.top_k, selection=selection, decoding=decoding,
+                                 perception_errors=perception)
         for name, scenes in sets.items():
             result = score(planner, scenes, f"{tag}-{name}", run / "eval", args.workers)
             table[(label, name)] = result["overall"]
@@ -199,7 +209,12 @@ def main() -> None:
              "then ranked by safety and quality (multipark/planner/selection.py). `rollout` rows decode with the "
              "paper's argmax rollout instead (`--decoding rollout`) and rank its candidates the same way; "
              "`rollout, best score` takes the network's highest-scoring chain (`--decoding rollout --selection "
-             "score`): the network alone, nothing checked.", "",
+             "score`): the network alone, nothing checked."
+             + (" `perception errors` rows plan as `shipped` on rasters corrupted as a perception stack would "
+                f"deliver them (`multipark plan --perception-errors {args.perception_errors}`: "
+                + ", ".join(f"{k} {v}" for k, v in errors.to_dict().items() if k != "enabled")
+                + "; per scene from seed 0 and the scene id), scored against the true scene."
+                if errors is not None else ""), "",
              "`fresh-*` sets are suites drawn with another seed"
              + (f" (`{args.fresh}`)" if args.fresh else "") + ", looked at only for this card. "
              "`succ [95 % CI]` is the success rate with its Wilson interval: with 100–200 scenes a set, "
@@ -210,7 +225,7 @@ def main() -> None:
         lines.append(f"| {label} | {name} | {succ_text(per_scene[(label, name)])} | "
                      + " | ".join(fmt(m.get(k), f) for k, _, f in COLS[1:]) + " |")
     groups = ("fixed",) + (("fresh",) if args.fresh else ())
-    for label in ("shipped", "shipped, rollout"):
+    for label in ("shipped", "shipped, rollout") + (("shipped, perception errors",) if errors is not None else ()):
         lines += ["", f"### {label}: success [95 % CI] / collision rate (scenes) by difficulty x slot type", ""]
         lines += cell_table(per_scene, label, groups)
     if timing:

@@ -50,6 +50,13 @@ def add_parser(sub) -> None:
     p.add_argument("--beam-segments", type=int_within(1, MAX_BEAM_SEGMENTS), default=BeamConfig.max_segments,
                    help="beam decoding: most segments per chain, possibly more than the model was trained with "
                         f"(default: {BeamConfig.max_segments})")
+    p.add_argument("--perception-errors", nargs="?", const="perception_errors", metavar="CONFIG",
+                   help="raster mode: corrupt the rasters the planner sees as a perception stack would "
+                        "(dropped and shifted obstacles, jittered slots, missing markings; a noise config, "
+                        "default multipark/configs/perception_errors.yaml); the scoring stays exact")
+    p.add_argument("--perception-seed", type=int, default=0, help="seed of the perception errors (default: 0)")
+    p.add_argument("--camera-seed", type=int, default=0,
+                   help="camera-mode checkpoints: seed of the rendered images' look (default: 0)")
     p.add_argument("--threads", type=positive_int, default=1, help="torch threads (default: 1)")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(run=run)
@@ -61,7 +68,9 @@ def run(args) -> int:
     from multipark.io.plan_io import write_plans
     from multipark.io.scene_io import read_scenes
     from multipark.plan import PlanFile
-    from multipark.planner.learned import DEFAULT_CHECKPOINT, LearnedPlanner
+    from multipark.planner.factory import learned_planner
+    from multipark.planner.learned import DEFAULT_CHECKPOINT
+    from multipark.training.perception_noise import load_noise_config
     from multipark.planner.run import plan_scenes
 
     check_writable(args.out)
@@ -69,9 +78,12 @@ def run(args) -> int:
     torch.set_num_threads(args.threads)
     ckpt = args.checkpoint or DEFAULT_CHECKPOINT
     beam = BeamConfig(width=args.beam_width, branch=args.beam_branch, max_segments=args.beam_segments)
+    errors = load_noise_config(args.perception_errors) if args.perception_errors else None
     try:  # InputError: not a usable checkpoint
-        planner = LearnedPlanner(ckpt, top_k=args.top_k, selection=args.selection, decoding=args.decoding,
-                                 beam_config=beam, selection_config=SelectionConfig(clear_first=args.clear_first))
+        planner = learned_planner(ckpt, top_k=args.top_k, selection=args.selection, decoding=args.decoding,
+                                  beam_config=beam, selection_config=SelectionConfig(clear_first=args.clear_first),
+                                  perception_errors=errors, perception_seed=args.perception_seed,
+                                  camera_seed=args.camera_seed)
     except FileNotFoundError:
         raise InputError("no such checkpoint", file=str(ckpt)) from None
     except BeamError as e:  # beam decoding of a model without segment queries, or beam sizes out of range
@@ -85,6 +97,10 @@ def run(args) -> int:
     plans = plan_scenes(planner, scenes, progress=not args.no_progress, desc="plan")
     settings = {"checkpoint": str(ckpt), "top_k": args.top_k, "selection": args.selection,
                 "decoding": planner.decoding, **({"clear_first": True} if args.clear_first else {})}
+    if errors is not None:
+        settings["perception_errors"] = {**errors.to_dict(), "seed": args.perception_seed}
+    if hasattr(planner, "sensor"):  # camera mode: the images' rig and look
+        settings["camera"] = {"rig": str(planner.planner.model_config.camera_rig), "seed": args.camera_seed}
     if planner.decoding == "beam":
         settings["beam"] = {"width": beam.width, "branch": beam.branch, "max_segments": beam.max_segments}
     write_plans(args.out, PlanFile(planner=planner.name, plans=plans, extra=settings))

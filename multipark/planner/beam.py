@@ -134,14 +134,16 @@ class BeamDecoder:
         return grown
 
     @torch.no_grad()
-    def decode(self, bev: torch.Tensor, target_pose: torch.Tensor,
-               selectors: list[CandidateSelector]) -> list[list[Candidate]]:
+    def decode(self, bev: torch.Tensor, target_pose: torch.Tensor, selectors: list[CandidateSelector],
+               scene: dict[str, torch.Tensor] | None = None) -> list[list[Candidate]]:
         """Candidates of each scene, ranked by ``selectors[b].rank`` (safe, at the target, score).
 
         Args:
             bev: ``(B, 3, H, W)`` network input.
             target_pose: ``(B, 3)`` target in the ego frame of each start.
             selectors: one per scene, on that scene's OCC raster.
+            scene: the model's encoding of these inputs when the caller has it already (camera
+                mode: the selectors test the network's own OCC, so it encodes first).
 
         Returns:
             Per scene, up to ``width`` candidates (ego frame) best first; ``score`` is the
@@ -151,7 +153,7 @@ class BeamDecoder:
         pad = mcfg.pad_index
         b = bev.shape[0]
         targets = target_pose.double().cpu().numpy()
-        scene = self.model.encode(bev, target_pose)
+        scene = self.model.encode(bev, target_pose) if scene is None else scene
         d = self.model.decode(scene, bev.new_zeros(b, 1, 3))
         logp = F.log_softmax(d["score_logits"][:, 0].double(), dim=-1).cpu().numpy()  # (B, 2, N_q)
         ds, kappa = d["ds"][:, 0].double().cpu().numpy(), d["kappa"][:, 0].double().cpu().numpy()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 import warnings
+import zlib
 from dataclasses import replace
 from pathlib import Path
 
@@ -14,6 +15,7 @@ from multipark.bev.raster import BEVExtentWarning
 from multipark.checks.pose_in_scene import pose_problem
 from multipark.data.features import bev_config_of, build_features
 from multipark.geometry.se2 import compose
+from multipark.io.errors import InputError
 from multipark.model.load import load_model
 from multipark.plan import Candidate, Plan, Segment
 from multipark.plan import Path as PlanPath
@@ -21,6 +23,7 @@ from multipark.planner.beam import BeamConfig, BeamDecoder, supports_beam
 from multipark.planner.selection import SELECTIONS, CandidateSelector, SelectionConfig
 from multipark.planner.start_check import same_vehicle, start_overlaps, vehicle_text
 from multipark.scenes.model import Scene
+from multipark.training.perception_noise import NoiseConfig, PerceptionNoise
 
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent.parent / "assets" / "multipark_default.pt"
 DECODINGS = ("auto", "beam", "rollout")
@@ -68,11 +71,21 @@ class LearnedPlanner:
         selection_config: thresholds of the safety ranking.
         decoding: ``"auto"``, ``"beam"`` or ``"rollout"``.
         beam_config: the beam's sizes (its ``first_branch`` is replaced by ``top_k``).
+        perception_errors: test-time perception errors on the rasters (dropped and shifted
+            obstacles, jittered slots, missing markings: :class:`~multipark.training.perception_noise.NoiseConfig`,
+            e.g. ``multipark/configs/perception_errors.yaml``), drawn per scene from
+            ``perception_seed`` and the scene id; everything downstream of the network (beam,
+            selection, the start check) then sees the corrupted rasters, as a car would see its
+            perception stack's output. ``None``: the exact rasters.
+
+    Raster mode is the planner of a BEV input from a perception stack; camera-mode checkpoints
+    plan from images through :class:`~multipark.planner.camera_planner.CameraPlanner` instead.
     """
 
     def __init__(self, checkpoint: str | Path | None = None, top_k: int = 4, device: str = "cpu",
                  selection: str = "safety", selection_config: SelectionConfig = SelectionConfig(),
-                 decoding: str = "auto", beam_config: BeamConfig = BeamConfig()):
+                 decoding: str = "auto", beam_config: BeamConfig = BeamConfig(),
+                 perception_errors: NoiseConfig | None = None, perception_seed: int = 0):
         if top_k > MAX_TOP_K:
             raise ValueError(f"top_k must be at most {MAX_TOP_K} (the queries of a gear), got {top_k}")
         if selection not in SELECTIONS:
@@ -81,6 +94,9 @@ class LearnedPlanner:
             raise ValueError(f"decoding must be one of {DECODINGS}, got {decoding!r}")
         path = Path(checkpoint) if checkpoint is not None else DEFAULT_CHECKPOINT
         loaded = load_model(path, device=device)
+        if loaded.config.input_mode == "camera":
+            raise InputError("a camera-mode checkpoint plans from images (multipark.planner.camera_planner), "
+                             "not from rasters", file=str(path))
         self.model = loaded.model
         self.model_config = loaded.config
         self.vehicle = loaded.vehicle  # the car the network was trained for; other cars are refused
@@ -95,13 +111,19 @@ class LearnedPlanner:
             decoding = "beam" if supports_beam(self.model) else "rollout"
         self.decoding = decoding  # as used: "beam" or "rollout"
         self.beam = BeamDecoder(self.model, replace(beam_config, first_branch=top_k)) if decoding == "beam" else None
+        self.perception_errors = perception_errors if perception_errors is not None and perception_errors.enabled else None
+        self.perception_seed = perception_seed
 
     def features(self, scene: Scene) -> dict[str, torch.Tensor]:
         """The network inputs of one scene from its start: ``bev`` ``(1, 3, H, W)``, ``target_pose`` ``(1, 3)``."""
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", BEVExtentWarning)
             f = build_features(scene, None, self.bev, max_points=1)
-        return {k: torch.from_numpy(f[k]).unsqueeze(0).to(self.device) for k in ("bev", "target_pose")}
+        out = {k: torch.from_numpy(f[k]).unsqueeze(0).to(self.device) for k in ("bev", "target_pose")}
+        if self.perception_errors is not None:
+            gen = torch.Generator().manual_seed(self.perception_seed * 1_000_003 + zlib.crc32(scene.id.encode()))
+            out = PerceptionNoise(self.perception_errors)(out, gen)
+        return out
 
     def _selector(self, feats: dict[str, torch.Tensor]) -> CandidateSelector:
         """The safety ranking on the OCC raster of one scene's input."""

@@ -144,3 +144,22 @@ class PerceptionNoise:
         out = dict(batch)
         out["bev"] = bev
         return out
+
+
+def load_noise_config(name: str) -> NoiseConfig:
+    """A :class:`NoiseConfig` from a YAML file or a packaged config name (``perception_errors``).
+
+    Raises:
+        InputError: no such file, malformed YAML, or an unknown field or value (the message names the file).
+    """
+    import yaml
+
+    from multipark.io.errors import InputError
+    from multipark.training.config import resolve_config
+
+    path = resolve_config(name)
+    try:
+        d = yaml.safe_load(path.read_text())
+        return NoiseConfig.from_dict(d if d is not None else {})
+    except (yaml.YAMLError, ValueError, TypeError) as e:
+        raise InputError(str(e).splitlines()[0] if str(e) else type(e).__name__, file=str(path)) from None

@@ -1,0 +1,51 @@
+"""The learned planner a checkpoint asks for: raster mode or camera mode (``model.input_mode``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from multipark.io.errors import InputError
+from multipark.io.torch_file import read_torch_file
+from multipark.planner.beam import BeamConfig
+from multipark.planner.learned import DEFAULT_CHECKPOINT, LearnedPlanner
+from multipark.planner.selection import SelectionConfig
+from multipark.training.perception_noise import NoiseConfig
+
+
+def checkpoint_input_mode(path: str | Path) -> str:
+    """``"raster"`` or ``"camera"``: the input mode of a checkpoint's model config.
+
+    Raises:
+        FileNotFoundError: no such file. InputError: not a MultiPark checkpoint.
+    """
+    state = read_torch_file(path, map_location="cpu")
+    config = state.get("config") if isinstance(state, dict) else None
+    if not isinstance(config, dict) or not isinstance(config.get("model"), dict):
+        raise InputError("not a MultiPark checkpoint (no model weights and model config)", file=str(path))
+    return str(config["model"].get("input_mode", "raster"))
+
+
+def learned_planner(checkpoint: str | Path | None = None, *, top_k: int = 4, selection: str = "safety",
+                    decoding: str = "auto", beam_config: BeamConfig = BeamConfig(),
+                    selection_config: SelectionConfig = SelectionConfig(), perception_errors: NoiseConfig | None = None,
+                    perception_seed: int = 0, camera_seed: int = 0, device: str = "cpu"):
+    """A :class:`LearnedPlanner` for a raster checkpoint, a :class:`~multipark.planner.camera_planner.CameraPipeline`
+    (a camera sensor seeded by ``camera_seed`` in front of a camera planner) for a camera-mode one.
+
+    Raises:
+        InputError: perception errors asked of a camera-mode checkpoint (they corrupt rasters;
+            a camera planner's errors are its own).
+    """
+    path = Path(checkpoint) if checkpoint is not None else DEFAULT_CHECKPOINT
+    opts = dict(top_k=top_k, selection=selection, decoding=decoding, beam_config=beam_config,
+                selection_config=selection_config, device=device)
+    if checkpoint_input_mode(path) == "camera":
+        from multipark.planner.camera_planner import CameraPipeline, CameraPlanner
+        from multipark.planner.camera_sensor import CameraSensor
+
+        if perception_errors is not None and perception_errors.enabled:
+            raise InputError("perception errors corrupt rasters; a camera-mode checkpoint perceives from images",
+                             file=str(path), field="--perception-errors")
+        planner = CameraPlanner(path, **opts)
+        return CameraPipeline(planner, CameraSensor(planner.model_config.camera_rig, seed=camera_seed))
+    return LearnedPlanner(path, perception_errors=perception_errors, perception_seed=perception_seed, **opts)
