@@ -63,7 +63,7 @@ def test_camera_config_round_trips_and_refuses_what_it_cannot_build(rig_file):
     for bad in (dict(input_mode="lidar"), dict(input_mode="camera", camera_backbone="vgg"),
                 dict(input_mode="camera", camera_merge="max"), dict(input_mode="camera", camera_channels=(8, 8)),
                 dict(input_mode="camera", camera_backbone="resnet", camera_channels=(8, 12, 16)),
-                dict(input_mode="camera", use_occ=False), dict(input_mode="camera", kind="transfuser")):
+                dict(input_mode="camera", use_occ=False)):
         with pytest.raises(ValueError):
             ModelConfig(**bad)
 

@@ -63,7 +63,8 @@ class ModelConfig:
     n_paths: int = 6  # parkingmlp: K anchor-free paths per scene
     # --- input mode (DESIGN.md §1): "raster" reads the BEV rasters [occ, psd, target] as a perception stack
     # delivers them; "camera" reads surround-view images (multipark/model/camera_encoder.py) and, of the
-    # rasters, only the target channel (the user's pick). The camera fields below apply to "camera" only.
+    # rasters, only the target channel (the user's pick), for every kind (all read the scene through
+    # multipark/model/scene_encoder.py). The camera fields below apply to "camera" only.
     input_mode: str = "raster"  # one of INPUT_MODES
     camera_rig: str = "default"  # rig file or packaged rig name (multipark/configs/rig_NAME.yaml)
     camera_backbone: str = "mbconv"  # "mbconv" (EfficientNet blocks), "resnet", "efficientnet_b0" (torchvision)
@@ -111,8 +112,6 @@ class ModelConfig:
                              f"{list(self.camera_channels)}")
         if not (self.use_occ and self.use_psd):
             raise ValueError("input_mode 'camera' reads no OCC or PSD rasters: use_occ and use_psd must stay true")
-        if self.kind != "multipark":
-            raise ValueError(f"input_mode 'camera' is built for kind 'multipark', got {self.kind!r}")
 
     @property
     def camera_mode(self) -> bool:

@@ -7,7 +7,9 @@ thresholds the network's *own* OCC head into the occupancy that the beam search 
 selection test against (:class:`~multipark.planner.selection.CandidateSelector`). Nothing else
 is read: no scene polygons, no true rasters. :class:`CameraPipeline` puts a
 :class:`~multipark.planner.camera_sensor.CameraSensor` in front of it so that it drives like any
-planner (``plan(scene)``): the sensor renders, the planner sees what was rendered.
+planner (``plan(scene)``): the sensor renders, the planner sees what was rendered. A baseline's
+camera-mode checkpoint plans here too (same scene encoder); a network without segment queries
+decodes by its own ``generate`` (``decoding: rollout``).
 
 Differences from the raster planner (:class:`~multipark.planner.learned.LearnedPlanner`):
 

@@ -46,7 +46,7 @@ def compute_losses(model: nn.Module, criterion: MultiParkCriterion, anchors: Anc
     A baseline's criterion (:class:`~multipark.model.baselines.path_criterion.PathCriterion`)
     names the model's inputs itself and needs no segment targets.
 
-    A batch with ``images`` (camera mode) hands them to the model (:func:`image_inputs`).
+    A batch with ``images`` (camera mode) hands them to the model (:func:`image_inputs`), a baseline's too.
 
     Args:
         model: :class:`MultiPark` (or a baseline) or its DistributedDataParallel wrapper.
@@ -55,7 +55,7 @@ def compute_losses(model: nn.Module, criterion: MultiParkCriterion, anchors: Anc
         ``(total, terms)``: the weighted total and the unweighted terms.
     """
     if hasattr(criterion, "model_inputs"):  # a baseline (multipark.model.baselines): no segment targets
-        outputs = model(batch["bev"], batch["target_pose"], **criterion.model_inputs(batch))
+        outputs = model(batch["bev"], batch["target_pose"], **criterion.model_inputs(batch), **image_inputs(batch))
         losses = criterion(outputs, batch, stage=stage)
         return criterion.total(losses, stage), losses
     cfg = criterion.cfg

@@ -2,9 +2,12 @@
 
 Each is selected by ``ModelConfig.kind`` (``multipark/configs/<name>_cpu.yaml``: the data and
 budget of ``multipark_cpu.yaml``), built by :mod:`multipark.model.build`, trained by the same
-train loop and offers ``generate(bev, target_pose, top_k)`` with the keys of
-:meth:`MultiPark.generate`, so ``rollout_paths``, validation and the learned planner (which
-builds whatever kind a checkpoint's config names) use it unchanged:
+train loop and offers ``encode(bev, target_pose, images)`` and
+``generate(bev, target_pose, top_k, images, scene)`` with the keys of :meth:`MultiPark.generate`,
+so ``rollout_paths``, validation and the learned and camera planners (which build whatever kind a
+checkpoint's config names) use it unchanged. Every kind takes either input mode
+(``ModelConfig.input_mode``): the rasters, or the camera images (``images``, ``(B, C, 3, H, W)``) and
+the target channel, read by the shared scene encoder (GoalStatus, which drops the OCC input, is raster only):
 
 - ``parkinge2e`` (:mod:`.parking_e2e`): x/y coordinate tokens, causal decoder, greedy decoding;
 - ``onlyreg`` (:mod:`.only_reg`): MultiPark with one regression query per gear, no score head;

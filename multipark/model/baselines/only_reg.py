@@ -7,7 +7,9 @@ query always wins) and nothing is trained for it
 decide is the gear and the stop, both by the validity head: the first segment takes the gear
 whose query is valid at the start, each later segment (the other gear, as in MultiPark) is
 driven while its validity is at least 0.5. ``generate`` returns that one path (``K = 1``),
-its ``log_score`` the summed validity log-probabilities of its choices.
+its ``log_score`` the summed validity log-probabilities of its choices. Its inputs are MultiPark's:
+the rasters, or in camera mode the images and the target channel (``images`` of ``forward`` /
+``encode`` / ``generate``).
 """
 
 from __future__ import annotations
@@ -55,9 +57,16 @@ class OnlyReg(MultiPark):
         return out
 
     @torch.no_grad()
-    def generate(self, bev: Tensor, target_pose: Tensor, top_k: int = 1) -> dict[str, Tensor]:
-        """The one regressed path (``K = 1``; ``top_k`` is not used): the :meth:`MultiPark.generate` keys."""
-        out = super().generate(bev, target_pose, 1)
+    def generate(self, bev: Tensor, target_pose: Tensor, top_k: int = 1, images: Tensor | None = None,
+                 scene: dict[str, Tensor] | None = None) -> dict[str, Tensor]:
+        """The one regressed path (``K = 1``; ``top_k`` is not used): the :meth:`MultiPark.generate` keys.
+
+        Args:
+            bev: ``(B, 3, H, W)`` (camera mode: only the target channel is read); target_pose: ``(B, 3)``.
+            images: camera mode only: ``(B, C, 3, H_img, W_img)`` camera images.
+            scene: the :meth:`encode` output of these inputs, when the caller has it already.
+        """
+        out = super().generate(bev, target_pose, 1, images=images, scene=scene)
         out = {name: v[:, :1] for name, v in out.items()}
         out["score"] = torch.ones_like(out["log_score"])
         return out

@@ -8,7 +8,8 @@ tokens of the GT path). Inference is greedy and token by token as the authors do
 decoder is re-run on the full prefix for every token (no key/value cache). Decoding follows the
 sequence grammar: an x position may also take ``EOS``, a y position only a bin. The points are
 turned into gear segments by the adapter of :mod:`.waypoint_path` (gears from the motion
-direction). One path per scene (``K = 1``), whatever ``top_k``.
+direction). One path per scene (``K = 1``), whatever ``top_k``. The scene encoder reads the rasters,
+or in camera mode (``ModelConfig.input_mode``) the ``images`` and the target channel.
 """
 
 from __future__ import annotations
@@ -41,9 +42,10 @@ class ParkingE2E(nn.Module):
         self.norm = nn.LayerNorm(d)
         self.head = nn.Linear(d, self.tokenizer.vocab)
 
-    def encode(self, bev: Tensor, target_pose: Tensor) -> dict[str, Tensor]:
-        """``(B, 3, H, W)``, ``(B, 3)`` -> scene dict (see :class:`SceneEncoder`)."""
-        return self.encoder(bev, target_pose)
+    def encode(self, bev: Tensor, target_pose: Tensor, images: Tensor | None = None) -> dict[str, Tensor]:
+        """``(B, 3, H, W)`` rasters and ``(B, 3)`` target pose (camera mode: and ``(B, C, 3, H_img, W_img)``
+        images) -> scene dict (see :class:`SceneEncoder`)."""
+        return self.encoder(bev, target_pose, images)
 
     def token_logits(self, scene: dict[str, Tensor], tokens: Tensor) -> Tensor:
         """``(B, T)`` token prefix -> ``(B, T, V)`` next-token logits (causal)."""
@@ -54,17 +56,19 @@ class ParkingE2E(nn.Module):
         x = self.decoder(x, memory, tgt_mask=causal)
         return self.head(self.norm(x))
 
-    def forward(self, bev: Tensor, target_pose: Tensor, tokens: Tensor) -> dict[str, Tensor]:
+    def forward(self, bev: Tensor, target_pose: Tensor, tokens: Tensor,
+                images: Tensor | None = None) -> dict[str, Tensor]:
         """Teacher-forced next-token logits.
 
         Args:
-            bev: ``(B, 3, H, W)``; target_pose: ``(B, 3)``.
+            bev: ``(B, 3, H, W)`` (camera mode: only the target channel is read); target_pose: ``(B, 3)``.
             tokens: ``(B, T)`` input tokens (the GT sequence without its last token).
+            images: camera mode only: ``(B, C, 3, H_img, W_img)`` camera images.
 
         Returns:
             ``token_logits`` ``(B, T, V)``, ``occ_logits`` / ``psd_logits`` ``(B, H, W)``.
         """
-        scene = self.encode(bev, target_pose)
+        scene = self.encode(bev, target_pose, images)
         return {"token_logits": self.token_logits(scene, tokens), "occ_logits": scene["occ_logits"],
                 "psd_logits": scene["psd_logits"]}
 
@@ -78,8 +82,14 @@ class ParkingE2E(nn.Module):
         return mask
 
     @torch.no_grad()
-    def generate(self, bev: Tensor, target_pose: Tensor, top_k: int = 1) -> dict[str, Tensor]:
+    def generate(self, bev: Tensor, target_pose: Tensor, top_k: int = 1, images: Tensor | None = None,
+                 scene: dict[str, Tensor] | None = None) -> dict[str, Tensor]:
         """Greedy token-by-token decoding, one path per scene (``K = 1``; ``top_k`` is not used).
+
+        Args:
+            bev: ``(B, 3, H, W)`` (camera mode: only the target channel is read); target_pose: ``(B, 3)``.
+            images: camera mode only: ``(B, C, 3, H_img, W_img)`` camera images.
+            scene: the :meth:`encode` output of these inputs, when the caller has it already.
 
         Returns:
             The :meth:`MultiPark.generate` keys: ``gear`` ``(B, 1, N_s)``, ``ds``, ``kappa``,
@@ -87,7 +97,7 @@ class ParkingE2E(nn.Module):
             ``(B, 1)`` (the tokens' summed log-probability) and ``score`` ``(B, 1)`` (ones).
         """
         tok = self.tokenizer
-        scene = self.encode(bev, target_pose)
+        scene = self.encode(bev, target_pose, images) if scene is None else scene
         b = bev.shape[0]
         seq = torch.full((b, 1), tok.bos, dtype=torch.long, device=bev.device)
         done = torch.zeros(b, dtype=torch.bool, device=bev.device)

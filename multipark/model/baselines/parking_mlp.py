@@ -5,7 +5,8 @@ scene's cell tokens, its target token and the raw target pose ``(x, y, cos ψ, s
 all ``P`` waypoints ``(x, y, ψ)`` of ``K = n_paths`` anchor-free paths and one score logit per
 path. Training: :class:`~multipark.model.baselines.parking_mlp_criterion.ParkingMLPCriterion`.
 ``generate`` turns each path into gear segments with the adapter of :mod:`.waypoint_path`
-and returns all ``K`` paths best first (``top_k`` is not used).
+and returns all ``K`` paths best first (``top_k`` is not used). The scene encoder reads the rasters,
+or in camera mode (``ModelConfig.input_mode``) the ``images`` and the target channel.
 """
 
 from __future__ import annotations
@@ -30,30 +31,47 @@ class ParkingMLP(nn.Module):
                                  nn.Linear(h, h), nn.ReLU(), nn.Dropout(config.dropout),
                                  nn.Linear(h, k * (3 * p + 1)))
 
-    def forward(self, bev: Tensor, target_pose: Tensor) -> dict[str, Tensor]:
+    def encode(self, bev: Tensor, target_pose: Tensor, images: Tensor | None = None) -> dict[str, Tensor]:
+        """``(B, 3, H, W)`` rasters and ``(B, 3)`` target pose (camera mode: and ``(B, C, 3, H_img, W_img)``
+        images) -> scene dict (see :class:`SceneEncoder`)."""
+        return self.encoder(bev, target_pose, images)
+
+    def forward(self, bev: Tensor, target_pose: Tensor, images: Tensor | None = None) -> dict[str, Tensor]:
         """Regress the paths.
 
         Args:
-            bev: ``(B, 3, H, W)``; target_pose: ``(B, 3)``.
+            bev: ``(B, 3, H, W)`` (camera mode: only the target channel is read); target_pose: ``(B, 3)``.
+            images: camera mode only: ``(B, C, 3, H_img, W_img)`` camera images.
 
         Returns:
             ``path_poses`` ``(B, K, P, 3)`` waypoints after the start (x, y [m], unwrapped yaw),
             ``path_logits`` ``(B, K)``, ``occ_logits`` / ``psd_logits`` ``(B, H, W)``.
         """
+        return self.regress(self.encode(bev, target_pose, images))
+
+    def regress(self, scene: dict[str, Tensor]) -> dict[str, Tensor]:
+        """The :meth:`forward` outputs of an :meth:`encode` output."""
         cfg = self.config
-        scene = self.encoder(bev, target_pose)
-        mem = scene["memory"]
-        t = target_pose
+        mem, t = scene["memory"], scene["target_pose"]
+        b = mem.shape[0]
         pose = torch.stack([t[:, 0], t[:, 1], torch.cos(t[:, 2]), torch.sin(t[:, 2])], dim=-1)
-        out = self.mlp(torch.cat([mem[:, :-1].mean(1), mem[:, -1], pose], dim=-1)).view(bev.shape[0], cfg.n_paths, -1)
-        return {"path_poses": out[..., 1:].reshape(bev.shape[0], cfg.n_paths, cfg.path_points, 3),
+        out = self.mlp(torch.cat([mem[:, :-1].mean(1), mem[:, -1], pose], dim=-1)).view(b, cfg.n_paths, -1)
+        return {"path_poses": out[..., 1:].reshape(b, cfg.n_paths, cfg.path_points, 3),
                 "path_logits": out[..., 0], "occ_logits": scene["occ_logits"], "psd_logits": scene["psd_logits"]}
 
     @torch.no_grad()
-    def generate(self, bev: Tensor, target_pose: Tensor, top_k: int = 1) -> dict[str, Tensor]:
-        """All ``K`` paths as gear segments, best first: the :meth:`MultiPark.generate` keys."""
+    def generate(self, bev: Tensor, target_pose: Tensor, top_k: int = 1, images: Tensor | None = None,
+                 scene: dict[str, Tensor] | None = None) -> dict[str, Tensor]:
+        """All ``K`` paths as gear segments, best first: the :meth:`MultiPark.generate` keys.
+
+        Args:
+            bev: ``(B, 3, H, W)`` (camera mode: only the target channel is read); target_pose: ``(B, 3)``.
+            top_k: not used.
+            images: camera mode only: ``(B, C, 3, H_img, W_img)`` camera images.
+            scene: the :meth:`encode` output of these inputs, when the caller has it already.
+        """
         cfg = self.config
-        out = self.forward(bev, target_pose)
+        out = self.regress(self.encode(bev, target_pose, images) if scene is None else scene)
         log_score = torch.log_softmax(out["path_logits"], dim=-1)
         order = log_score.argsort(dim=-1, descending=True)
         poses = out["path_poses"].gather(1, order[..., None, None].expand_as(out["path_poses"]))

@@ -2,7 +2,8 @@
 
 A baseline criterion offers the protocol of :func:`multipark.training.step.compute_losses` for
 models that are not decoded from segment starts: ``model_inputs(batch)`` gives the extra
-keyword inputs of the model's ``forward`` (e.g. teacher-forced tokens), and
+keyword inputs of the model's ``forward`` (e.g. teacher-forced tokens; a camera-mode batch's
+``images`` are added by ``compute_losses``), and
 ``forward(outputs, batch, stage)`` the unweighted terms. Every baseline keeps the scene
 encoder's OCC/PSD heatmap losses (same encoder, same auxiliary supervision as MultiPark);
 its weights are the same in both training stages.

@@ -9,7 +9,8 @@ classifier per stream. Training is teacher-forced
 (:class:`~multipark.model.baselines.trans_parking_criterion.TransParkingCriterion`: CE on both
 streams); inference greedy, step by step, the whole decoder re-run on the prefix. The x stream
 decides the end (``EOS``); the y stream takes a bin. Points -> gear segments by the adapter of
-:mod:`.waypoint_path` (``K = 1``, ``top_k`` is not used).
+:mod:`.waypoint_path` (``K = 1``, ``top_k`` is not used). The scene encoder reads the rasters, or in
+camera mode (``ModelConfig.input_mode``) the ``images`` and the target channel.
 """
 
 from __future__ import annotations
@@ -50,9 +51,10 @@ class TransParking(nn.Module):
         self.head_x = nn.Linear(d, self.tokenizer.vocab)
         self.head_y = nn.Linear(d, self.tokenizer.vocab)
 
-    def encode(self, bev: Tensor, target_pose: Tensor) -> dict[str, Tensor]:
-        """``(B, 3, H, W)``, ``(B, 3)`` -> scene dict (see :class:`SceneEncoder`)."""
-        return self.encoder(bev, target_pose)
+    def encode(self, bev: Tensor, target_pose: Tensor, images: Tensor | None = None) -> dict[str, Tensor]:
+        """``(B, 3, H, W)`` rasters and ``(B, 3)`` target pose (camera mode: and ``(B, C, 3, H_img, W_img)``
+        images) -> scene dict (see :class:`SceneEncoder`)."""
+        return self.encoder(bev, target_pose, images)
 
     def stream_logits(self, scene: dict[str, Tensor], x_tokens: Tensor, y_tokens: Tensor) -> tuple[Tensor, Tensor]:
         """``(B, T)`` prefixes of both streams -> next-token logits ``(B, T, V)`` of each."""
@@ -64,18 +66,36 @@ class TransParking(nn.Module):
                                    tgt_mask=interactive_mask(t, x_tokens.device)))
         return self.head_x(h[:, :t]), self.head_y(h[:, t:])
 
-    def forward(self, bev: Tensor, target_pose: Tensor, x_tokens: Tensor, y_tokens: Tensor) -> dict[str, Tensor]:
-        """Teacher-forced logits: ``x_logits`` / ``y_logits`` ``(B, T, V)``, ``occ_logits`` / ``psd_logits``."""
-        scene = self.encode(bev, target_pose)
+    def forward(self, bev: Tensor, target_pose: Tensor, x_tokens: Tensor, y_tokens: Tensor,
+                images: Tensor | None = None) -> dict[str, Tensor]:
+        """Teacher-forced logits.
+
+        Args:
+            bev: ``(B, 3, H, W)`` (camera mode: only the target channel is read); target_pose: ``(B, 3)``.
+            x_tokens, y_tokens: ``(B, T)`` input streams (the GT streams without their last token).
+            images: camera mode only: ``(B, C, 3, H_img, W_img)`` camera images.
+
+        Returns:
+            ``x_logits`` / ``y_logits`` ``(B, T, V)``, ``occ_logits`` / ``psd_logits`` ``(B, H, W)``.
+        """
+        scene = self.encode(bev, target_pose, images)
         x_logits, y_logits = self.stream_logits(scene, x_tokens, y_tokens)
         return {"x_logits": x_logits, "y_logits": y_logits, "occ_logits": scene["occ_logits"],
                 "psd_logits": scene["psd_logits"]}
 
     @torch.no_grad()
-    def generate(self, bev: Tensor, target_pose: Tensor, top_k: int = 1) -> dict[str, Tensor]:
-        """Greedy lockstep decoding, one path per scene: the :meth:`MultiPark.generate` keys (``K = 1``)."""
+    def generate(self, bev: Tensor, target_pose: Tensor, top_k: int = 1, images: Tensor | None = None,
+                 scene: dict[str, Tensor] | None = None) -> dict[str, Tensor]:
+        """Greedy lockstep decoding, one path per scene: the :meth:`MultiPark.generate` keys (``K = 1``).
+
+        Args:
+            bev: ``(B, 3, H, W)`` (camera mode: only the target channel is read); target_pose: ``(B, 3)``.
+            top_k: not used.
+            images: camera mode only: ``(B, C, 3, H_img, W_img)`` camera images.
+            scene: the :meth:`encode` output of these inputs, when the caller has it already.
+        """
         tok, cfg = self.tokenizer, self.config
-        scene = self.encode(bev, target_pose)
+        scene = self.encode(bev, target_pose, images) if scene is None else scene
         b = bev.shape[0]
         xs = torch.full((b, 1), tok.bos, dtype=torch.long, device=bev.device)
         ys = xs.clone()
