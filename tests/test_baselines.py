@@ -162,7 +162,8 @@ def test_trained_checkpoint_plans_with_its_kind(tmp_path, capsys):
         plan_cmd.run(argparse.Namespace(scenes=str(tmp_path / "s.json"), out=str(out), checkpoint=str(final),
                                         method="multipark", top_k=1, selection="safety", threads=1,
                                         no_progress=True, decoding="auto", beam_width=16, beam_branch=4,
-                                        beam_segments=12, clear_first=False))
+                                        beam_segments=12, clear_first=False, perception_errors=None,
+                                        perception_seed=0, camera_seed=0))
     assert json.loads(out.read_text())["decoding"] == "rollout"  # auto: a baseline decodes its own way
     capsys.readouterr()
     code = main(["plan", str(tmp_path / "s.json"), "--out", str(out), "--checkpoint", str(final), "--decoding", "beam"])

@@ -70,8 +70,8 @@ def run(args) -> int:
     from multipark.plan import PlanFile
     from multipark.planner.factory import learned_planner
     from multipark.planner.learned import DEFAULT_CHECKPOINT
-    from multipark.training.perception_noise import load_noise_config
     from multipark.planner.run import plan_scenes
+    from multipark.training.perception_noise import load_noise_config
 
     check_writable(args.out)
     scenes = read_scenes(args.scenes, require_scenes=True)

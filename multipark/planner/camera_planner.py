@@ -38,9 +38,9 @@ from multipark.model.load import load_model
 from multipark.plan import Candidate, Plan
 from multipark.planner.beam import BeamConfig, BeamDecoder, supports_beam
 from multipark.planner.camera_sensor import CameraSensor
-from multipark.planner.learned import DECODINGS, DEFAULT_CHECKPOINT, MAX_TOP_K, _to_world
+from multipark.planner.learned import DEFAULT_CHECKPOINT, _to_world, check_planner_options
 from multipark.planner.observation import CameraObservation
-from multipark.planner.selection import SELECTIONS, CandidateSelector, SelectionConfig
+from multipark.planner.selection import CandidateSelector, SelectionConfig
 from multipark.planner.start_check import same_vehicle, vehicle_text
 from multipark.scenes.model import Scene
 
@@ -60,12 +60,7 @@ class CameraPlanner:
     def __init__(self, checkpoint: str | Path | None = None, top_k: int = 4, device: str = "cpu",
                  selection: str = "safety", selection_config: SelectionConfig = SelectionConfig(),
                  decoding: str = "auto", beam_config: BeamConfig = BeamConfig(), occ_threshold: float = OCC_THRESHOLD):
-        if top_k > MAX_TOP_K:
-            raise ValueError(f"top_k must be at most {MAX_TOP_K} (the queries of a gear), got {top_k}")
-        if selection not in SELECTIONS:
-            raise ValueError(f"selection must be one of {SELECTIONS}, got {selection!r}")
-        if decoding not in DECODINGS:
-            raise ValueError(f"decoding must be one of {DECODINGS}, got {decoding!r}")
+        check_planner_options(top_k, selection, decoding)
         path = Path(checkpoint) if checkpoint is not None else DEFAULT_CHECKPOINT
         loaded = load_model(path, device=device)
         if loaded.config.input_mode != "camera":

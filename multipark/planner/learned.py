@@ -30,6 +30,16 @@ DECODINGS = ("auto", "beam", "rollout")
 MAX_TOP_K = 64  # first-segment branches per gear: more than any model has queries
 
 
+def check_planner_options(top_k: int, selection: str, decoding: str) -> None:
+    """Raises ValueError for a learned planner's options out of range (shared by both input modes)."""
+    if top_k > MAX_TOP_K:
+        raise ValueError(f"top_k must be at most {MAX_TOP_K} (the queries of a gear), got {top_k}")
+    if selection not in SELECTIONS:
+        raise ValueError(f"selection must be one of {SELECTIONS}, got {selection!r}")
+    if decoding not in DECODINGS:
+        raise ValueError(f"decoding must be one of {DECODINGS}, got {decoding!r}")
+
+
 def _to_world(start: np.ndarray, cand: Candidate) -> Candidate:
     segs = [Segment(s.gear, compose(start, s.poses)) for s in cand.path.segments]
     if segs:
@@ -86,12 +96,7 @@ class LearnedPlanner:
                  selection: str = "safety", selection_config: SelectionConfig = SelectionConfig(),
                  decoding: str = "auto", beam_config: BeamConfig = BeamConfig(),
                  perception_errors: NoiseConfig | None = None, perception_seed: int = 0):
-        if top_k > MAX_TOP_K:
-            raise ValueError(f"top_k must be at most {MAX_TOP_K} (the queries of a gear), got {top_k}")
-        if selection not in SELECTIONS:
-            raise ValueError(f"selection must be one of {SELECTIONS}, got {selection!r}")
-        if decoding not in DECODINGS:
-            raise ValueError(f"decoding must be one of {DECODINGS}, got {decoding!r}")
+        check_planner_options(top_k, selection, decoding)
         path = Path(checkpoint) if checkpoint is not None else DEFAULT_CHECKPOINT
         loaded = load_model(path, device=device)
         if loaded.config.input_mode == "camera":

@@ -26,8 +26,8 @@ from tqdm import tqdm
 from multipark.model.build import build_anchors, build_criterion, build_model
 from multipark.model.criterion import HEATMAP_KEYS, IMITATION_KEYS, OUTCOME_KEYS
 from multipark.training import distributed as ddp
-from multipark.training.checkpoint import load_checkpoint, rng_state, save_checkpoint, set_rng_state
 from multipark.training.batching import length_grouped_batches
+from multipark.training.checkpoint import load_checkpoint, rng_state, save_checkpoint, set_rng_state
 from multipark.training.collate import collate, to_device
 from multipark.training.config import TrainConfig, save_config
 from multipark.training.logger import TrainLogger
