@@ -10,6 +10,8 @@ import pytest
 import torch
 
 from multipark.bev.raster import BEVExtentWarning
+from multipark.camera.jpeg import jpeg_round_trip
+from multipark.camera.renderer import Renderer
 from multipark.data.features import build_features
 from multipark.io.errors import InputError
 from multipark.model import build_model
@@ -71,6 +73,12 @@ def test_the_sensor_renders_deterministic_images_of_the_rig(tmp_path):
     assert np.array_equal(a.images, b.images) and a.camera_names == sensor.rig.names
     assert not np.array_equal(a.images, CameraSensor(sensor.rig, seed=4).observe(scene).images)
     assert np.array_equal(a.start, scene.start) and np.array_equal(a.target_corners, scene.target.corners)
+    # the images are the rendering after the JPEG round trip the training images took
+    rendered = Renderer(sensor.rig).render(scene, sensor.rng(scene.id))
+    expected = np.stack([jpeg_round_trip(rendered[n]).transpose(2, 0, 1) for n in sensor.rig.names])
+    assert np.array_equal(a.images, expected)
+    raw = CameraSensor(sensor.rig, seed=3, quality=None).observe(scene).images
+    assert not np.array_equal(raw, a.images)
 
 
 def test_camera_planner_plans_from_the_observation_alone(camera_ckpt):
@@ -101,10 +109,25 @@ def test_camera_inputs_are_the_pick_and_the_images(camera_ckpt):
     assert torch.equal(x["images"][0], torch.from_numpy(obs.images))
 
 
-def test_the_selection_tests_the_networks_own_occupancy(camera_ckpt):
+def test_the_selection_tests_the_networks_own_occupancy(camera_ckpt, monkeypatch):
     planner = CameraPlanner(camera_ckpt, top_k=2)
     obs = CameraSensor(planner.model_config.camera_rig).observe(simple_scene())
     head = planner.model.encoder.bev_encoder.occ_head.out
+    import multipark.planner.camera_planner as cp
+
+    seen = []
+    real = cp.CandidateSelector
+
+    def recording(occ, *args, **kw):
+        seen.append(np.array(occ))
+        return real(occ, *args, **kw)
+
+    monkeypatch.setattr(cp, "CandidateSelector", recording)
+    head.bias.data.fill_(0.0)
+    x = planner.inputs(obs)
+    planner.candidates([x])
+    logits = planner.model.encode(x["bev"], x["target_pose"], x["images"])["occ_logits"][0]
+    assert np.array_equal(seen[-1], (torch.sigmoid(logits) >= 0.5).float().numpy())  # the network's, thresholded
     for bias, expected in ((20.0, 1.0), (-20.0, 0.0)):  # the OCC head says: everything occupied / all free
         head.bias.data.fill_(bias)
         cands, occ = planner.candidates([planner.inputs(obs)])
@@ -132,3 +155,13 @@ def test_the_factory_picks_the_mode_and_the_raster_planner_refuses_camera_checkp
     assert isinstance(learned_planner(raster), LearnedPlanner)
     with pytest.raises(InputError, match="not a camera-mode checkpoint"):
         CameraPlanner(raster)
+
+
+def test_the_pipeline_pickles_for_worker_processes(camera_ckpt):
+    import pickle
+
+    pipeline = learned_planner(camera_ckpt, top_k=2)
+    scene = simple_scene()
+    before = pipeline.plan(scene)
+    after = pickle.loads(pickle.dumps(pipeline)).plan(scene)
+    assert after.ok == before.ok and np.array_equal(after.path.segments[0].poses, before.path.segments[0].poses)

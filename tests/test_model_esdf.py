@@ -120,7 +120,7 @@ def test_pair_sum_sq_equals_the_dense_sum_and_its_gradient():
         poses = (torch.randn(3, 4, 40, 3, generator=gen) * torch.tensor([3.0, 3.0, 1.5])).requires_grad_()
         points = torch.randn(3, 70, 2, generator=gen) * 3.0
         pmask = torch.rand(3, 70, generator=gen) > 0.2
-        weight = (torch.rand(3, 4, 40, generator=gen) > 0.3).float()
+        weight = torch.rand(3, 4, 40, generator=gen) * (torch.rand(3, 4, 40, generator=gen) > 0.3)
         dense = ((esdf.at_poses(poses, points, pmask) ** 2).sum(-1) * weight).sum(-1)
         (g_dense,) = torch.autograd.grad(dense.sum(), poses)
         pruned = esdf.pair_sum_sq(poses, points, pmask, weight)

@@ -102,22 +102,52 @@ def test_rollout_decodes_only_live_chains_with_the_same_result_and_gradient():
         calls.append(int(alive.sum()))
         return MultiPark._decode_alive(model, scene, start, rows, torch.ones_like(alive))
 
+    dropped = []
+
+    def spy(scene, start, rows, alive):  # the code under test, noting when whole scenes were left out
+        dropped.append(bool((~alive.any(1)).any()))
+        return MultiPark._decode_alive(model, scene, start, rows, alive)
+
     results = []
     for patched in (False, True):
         model.zero_grad()
-        if patched:
-            model._decode_alive = full
+        model._decode_alive = full if patched else spy
         scene = model.encode(b["bev"], b["target_pose"])
         out = model.rollout(scene, top_k=2)
         (out["final_pose"].sum() + out["log_score"].sum() + out["waypoints"].sum()).backward()
         grads = torch.cat([p.grad.flatten() for p in model.parameters() if p.grad is not None])
         results.append((out, grads))
-        if patched:
-            del model._decode_alive
+        del model._decode_alive
     (a, ga), (r, gr) = results
-    assert min(calls) < 20  # of 5 x 4 chains some did stop: the compact path was exercised
+    assert min(calls) < 20 and any(dropped)  # chains stopped and whole scenes were left out
     for key in ("gear", "segment_mask", "num_segments"):
         assert torch.equal(a[key], r[key]), key
     for key in ("ds", "kappa", "waypoints", "final_pose", "log_score"):
         assert torch.allclose(a[key], r[key], atol=1e-5), key
     assert torch.allclose(ga, gr, atol=1e-5)
+
+
+def test_the_live_chain_picks_are_the_per_context_picks():
+    """What the rollout takes from `_decode_alive` (gear row, then query) is `_pick` of the decoder output."""
+    from multipark.model.multipark_model import MultiPark, _pick
+
+    torch.manual_seed(4)
+    model = build_model(tiny_config(n_segments=3)).eval()
+    b = synthetic_batch(model.config, 3)
+    with torch.no_grad():
+        scene = model.encode(b["bev"], b["target_pose"])
+        start = torch.randn(3, 4, 3) * 0.5
+        rows = torch.randint(0, 2, (3, 4))
+        q = torch.randint(0, model.config.n_queries, (3, 4))
+        d = model.decode(scene, start)
+        for alive in (torch.ones(3, 4, dtype=torch.bool), torch.tensor([[1, 0, 1, 0], [0, 0, 0, 0], [0, 1, 1, 1]]) > 0):
+            logp, valid, ds, kappa = MultiPark._decode_alive(model, scene, start, rows, alive)
+            live = alive
+            assert torch.allclose(valid.gather(-1, q[..., None])[..., 0][live], _pick(d["valid_logits"], rows, q)[live],
+                                  atol=1e-5)
+            assert torch.allclose(ds.gather(-1, q[..., None])[..., 0][live], _pick(d["ds"], rows, q)[live], atol=1e-5)
+            bi = torch.arange(3)[:, None].expand(3, 4)
+            ki = torch.arange(4)[None, :].expand(3, 4)
+            assert torch.allclose(kappa[bi, ki, q][live], _pick(d["kappa"], rows, q)[live], atol=1e-5)
+            full = torch.log_softmax(d["score_logits"], dim=-1)
+            assert torch.allclose(logp.gather(-1, q[..., None])[..., 0][live], _pick(full, rows, q)[live], atol=1e-5)

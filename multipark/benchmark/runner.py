@@ -72,11 +72,11 @@ def metrics_fresh(layout: Layout, spec: BenchmarkSpec, run: str, es: EvalSet) ->
 
 def make_planner(spec: BenchmarkSpec, checkpoint: Path):
     """The learned planner of a checkpoint with the spec's settings (``selection`` only when the spec names one)."""
-    from multipark.planner.learned import LearnedPlanner
+    from multipark.planner.factory import learned_planner
 
     p = spec.planner
-    return LearnedPlanner(checkpoint, top_k=p.top_k, decoding=p.decoding,
-                          **({} if p.selection is None else {"selection": p.selection}))
+    return learned_planner(checkpoint, top_k=p.top_k, decoding=p.decoding,
+                           **({} if p.selection is None else {"selection": p.selection}))
 
 
 class Runner:

@@ -97,7 +97,7 @@ def run(args) -> int:
     plans = plan_scenes(planner, scenes, progress=not args.no_progress, desc="plan")
     settings = {"checkpoint": str(ckpt), "top_k": args.top_k, "selection": args.selection,
                 "decoding": planner.decoding, **({"clear_first": True} if args.clear_first else {})}
-    if errors is not None:
+    if errors is not None and errors.enabled:
         settings["perception_errors"] = {**errors.to_dict(), "seed": args.perception_seed}
     if hasattr(planner, "sensor"):  # camera mode: the images' rig and look
         settings["camera"] = {"rig": str(planner.planner.model_config.camera_rig), "seed": args.camera_seed}

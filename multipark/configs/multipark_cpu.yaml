@@ -1,11 +1,11 @@
 # MultiPark, default CPU configuration: the one the shipped checkpoint is trained with.
 #   multipark train --config multipark_cpu --out runs/multipark --export multipark/assets/multipark_default.pt
 # builds the default dataset (multipark/configs/dataset_default.yaml) and the validation set when
-# missing, then trains in 2 data-parallel processes of 1 CPU thread each (global batch 16): 11000 steps of
-# teacher forcing (68 minutes of optimizer steps on 2 cores, multipark/assets/MODEL_CARD.md).
-# No argmax finetuning by default: 300 stage-2 steps (about 2.7 s each here: the rollout decodes up
-# to 12 segments) lowered the success on the seed-2024 tuning set (complex 0.83 -> 0.75, collisions
-# 0.07 -> 0.15; overall 0.78 -> 0.76); stage2_steps: 300 trains them (the card's comparison rows).
+# missing, then trains in 2 data-parallel processes of 1 CPU thread each (global batch 16, batches
+# grouped by path length): 15000 steps of teacher forcing (the minutes: multipark/assets/MODEL_CARD.md).
+# No argmax finetuning by default: 300 stage-2 steps lowered the success of the previous checkpoint
+# on the seed-2024 tuning set (complex 0.83 -> 0.75, collisions 0.07 -> 0.15; overall 0.78 -> 0.76);
+# stage2_steps: 300 trains them.
 # Every field is documented in multipark/training/config.py, multipark/training/data_spec.py,
 # multipark/model/config.py, multipark/model/loss_config.py and multipark/training/perception_noise.py.
 data:
@@ -84,7 +84,8 @@ num_threads: 1
 batch_size: 8              # per process: global batch 16
 processes: 2               # data-parallel processes (docs/benchmarks/train.md)
 num_workers: 0
-stage1_steps: 11000
+length_grouping: 10        # batches of similar path lengths: 4.2 instead of 6.6 decoded contexts per sample (multipark/training/batching.py)
+stage1_steps: 15000
 stage2_steps: 0            # > 0: argmax finetuning (the card compares 300); 0 = "w/o argmax finetuning"
 lr: 0.0005
 stage2_lr: 0.0001

@@ -228,10 +228,11 @@ class MultiPark(nn.Module):
         kj = torch.arange(n, device=start.device)[None, :].expand_as(order)
         r = rows[bs, order]
         nq, npc = d["ds"].shape[-1], d["kappa"].shape[-1]
-        logp = start.new_zeros(b, k, nq).index_put((bs, order), F.log_softmax(d["score_logits"][bj, kj, r], dim=-1))
-        valid = start.new_zeros(b, k, nq).index_put((bs, order), d["valid_logits"][bj, kj, r])
-        ds = start.new_zeros(b, k, nq).index_put((bs, order), d["ds"][bj, kj, r])
-        kappa = start.new_zeros(b, k, nq, npc).index_put((bs, order), d["kappa"][bj, kj, r])
+        logp_live = F.log_softmax(d["score_logits"][bj, kj, r], dim=-1)
+        logp = logp_live.new_zeros(b, k, nq).index_put((bs, order), logp_live)
+        valid = d["valid_logits"].new_zeros(b, k, nq).index_put((bs, order), d["valid_logits"][bj, kj, r])
+        ds = d["ds"].new_zeros(b, k, nq).index_put((bs, order), d["ds"][bj, kj, r])
+        kappa = d["kappa"].new_zeros(b, k, nq, npc).index_put((bs, order), d["kappa"][bj, kj, r])
         return logp, valid, ds, kappa
 
     @torch.no_grad()

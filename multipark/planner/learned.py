@@ -126,7 +126,8 @@ class LearnedPlanner:
             f = build_features(scene, None, self.bev, max_points=1)
         out = {k: torch.from_numpy(f[k]).unsqueeze(0).to(self.device) for k in ("bev", "target_pose")}
         if self.perception_errors is not None:
-            gen = torch.Generator().manual_seed(self.perception_seed * 1_000_003 + zlib.crc32(scene.id.encode()))
+            seed = np.random.SeedSequence([self.perception_seed, zlib.crc32(scene.id.encode())]).generate_state(1)
+            gen = torch.Generator().manual_seed(int(seed[0]))
             out = PerceptionNoise(self.perception_errors)(out, gen)
         return out
 

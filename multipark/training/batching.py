@@ -2,9 +2,10 @@
 
 Teacher forcing decodes one context per GT segment plus one (:func:`multipark.training.step.trim_segments`),
 and a batch decodes as many contexts per sample as its longest sample needs. On the default
-dataset (paths of 1-12 segments, 2.8 on average) random batches of 8 decode 7.2 contexts per
-sample where 3.8 are needed; grouping by length within windows brings that close to 3.8. The
-losses of each sample are unchanged; only which samples share a step changes.
+dataset (paths of 1-12 segments, 2.8 on average; 2 processes x 8) random batches decode 6.6
+contexts per sample where 3.8 are needed; sorting within windows of 10 global batches (the
+default config) brings that to 4.2, of 50 to 3.9. The losses of each sample are unchanged; only
+which samples share a step changes.
 
 The recipe is the usual bucketing of sequence models (fairseq, ESPnet): a seeded permutation
 of the epoch (the same on every rank, as ``DistributedSampler``), cut into windows of

@@ -154,12 +154,19 @@ def load_noise_config(name: str) -> NoiseConfig:
     """
     import yaml
 
+    from multipark.io.config_check import check_types
     from multipark.io.errors import InputError
     from multipark.training.config import resolve_config
 
     path = resolve_config(name)
     try:
         d = yaml.safe_load(path.read_text())
-        return NoiseConfig.from_dict(d if d is not None else {})
+        d = {} if d is None else d
+        check_types(NoiseConfig, d)
+        return NoiseConfig.from_dict(d)
+    except InputError as e:  # a value of the wrong type: the message names the field
+        raise InputError(e.reason, file=str(path), field=e.field) from None
+    except OSError as e:
+        raise InputError(f"cannot read ({e.strerror or type(e).__name__})", file=str(path)) from None
     except (yaml.YAMLError, ValueError, TypeError) as e:
         raise InputError(str(e).splitlines()[0] if str(e) else type(e).__name__, file=str(path)) from None

@@ -57,7 +57,10 @@ def make_optimizer(model: torch.nn.Module, config: TrainConfig) -> torch.optim.A
 def epoch_loader(dataset: Dataset, config: TrainConfig, epoch: int, skip: int, info: ddp.DistInfo) -> DataLoader:
     """This rank's batches of ``epoch`` (a seeded permutation), the first ``skip`` left out."""
     bs = config.batch_size
-    if config.length_grouping > 0 and hasattr(dataset, "segment_counts"):
+    if config.length_grouping > 0:
+        if not hasattr(dataset, "segment_counts"):
+            raise ValueError(f"length_grouping={config.length_grouping} needs a dataset with segment_counts() "
+                             f"(ShardDataset), got {type(dataset).__name__}; set length_grouping: 0")
         batches = length_grouped_batches(dataset.segment_counts(), bs, info.world_size, info.rank, config.seed,
                                          epoch, config.length_grouping)[skip:]
     else:
