@@ -41,7 +41,7 @@ from multipark.planner.camera_sensor import CameraSensor
 from multipark.planner.learned import DEFAULT_CHECKPOINT, _to_world, check_planner_options
 from multipark.planner.observation import CameraObservation
 from multipark.planner.selection import CandidateSelector, SelectionConfig
-from multipark.planner.start_check import same_vehicle, vehicle_text
+from multipark.planner.start_check import vehicle_mismatch
 from multipark.scenes.model import Scene
 
 OCC_THRESHOLD = 0.5  # perceived occupancy: sigmoid(OCC logit) >= this
@@ -102,10 +102,7 @@ class CameraPlanner:
     # ------------------------------------------------------------------ planning
     def refusal(self, obs: CameraObservation) -> str | None:
         """Why ``obs`` is not planned at all (another vehicle than the network's), or ``None``."""
-        if same_vehicle(obs.vehicle, self.vehicle):
-            return None
-        return (f"the scene's vehicle ({vehicle_text(obs.vehicle)}) is not the one the checkpoint was trained "
-                f"for ({vehicle_text(self.vehicle)})")
+        return vehicle_mismatch(obs.vehicle, self.vehicle)
 
     @torch.no_grad()
     def candidates(self, inputs: list[dict[str, torch.Tensor]]) -> tuple[list[list[Candidate]], list[np.ndarray]]:
@@ -179,10 +176,7 @@ class CameraPipeline:
 
     def vehicle_problem(self, scene: Scene) -> str | None:
         """Why ``scene``'s vehicle is not the one the network was trained for, or ``None``."""
-        if same_vehicle(scene.vehicle, self.vehicle):
-            return None
-        return (f"the scene's vehicle ({vehicle_text(scene.vehicle)}) is not the one the checkpoint was trained "
-                f"for ({vehicle_text(self.vehicle)})")
+        return vehicle_mismatch(scene.vehicle, self.vehicle)
 
     def plan_many(self, scenes: list[Scene]) -> list[Plan]:
         return self.planner.plan_observations([self.sensor.observe(s) for s in scenes])

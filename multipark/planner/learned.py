@@ -21,7 +21,7 @@ from multipark.plan import Candidate, Plan, Segment
 from multipark.plan import Path as PlanPath
 from multipark.planner.beam import BeamConfig, BeamDecoder, supports_beam
 from multipark.planner.selection import SELECTIONS, CandidateSelector, SelectionConfig
-from multipark.planner.start_check import same_vehicle, start_overlaps, vehicle_text
+from multipark.planner.start_check import start_overlaps, vehicle_mismatch
 from multipark.scenes.model import Scene
 from multipark.training.perception_noise import NoiseConfig, PerceptionNoise
 
@@ -159,10 +159,7 @@ class LearnedPlanner:
 
     def vehicle_problem(self, scene: Scene) -> str | None:
         """Why ``scene``'s vehicle is not the one the network was trained for, or ``None``."""
-        if same_vehicle(scene.vehicle, self.vehicle):
-            return None
-        return (f"the scene's vehicle ({vehicle_text(scene.vehicle)}) is not the one the checkpoint was trained "
-                f"for ({vehicle_text(self.vehicle)})")
+        return vehicle_mismatch(scene.vehicle, self.vehicle)
 
     def refusal(self, scene: Scene) -> str | None:
         """Why this planner does not plan ``scene`` at all, or ``None``.

@@ -27,6 +27,14 @@ def vehicle_text(v: Vehicle) -> str:
             f"width {v.width:g} m, R_min {v.min_turning_radius:g} m")
 
 
+def vehicle_mismatch(scene_vehicle: Vehicle, trained: Vehicle) -> str | None:
+    """Why a scene's vehicle is not the one a checkpoint was trained for, or ``None``."""
+    if same_vehicle(scene_vehicle, trained):
+        return None
+    return (f"the scene's vehicle ({vehicle_text(scene_vehicle)}) is not the one the checkpoint was trained "
+            f"for ({vehicle_text(trained)})")
+
+
 def start_overlaps(occ: np.ndarray, bev: BEVConfig, vehicle: Vehicle) -> bool:
     """Whether the footprint at the ego origin holds the centre of an occupied cell.
 
