@@ -107,7 +107,8 @@ def test_camera_mode_forward_shapes(rig_file):
         model.encode(b["bev"], b["target_pose"], images[:, :3])
     # the grids are buffers rebuilt from the rig, not weights: the checkpoint holds parameters only
     assert not any(".ipm." in k for k in model.state_dict())
-    assert {n for n, _ in model.named_buffers()} == {"encoder.camera.ipm.grid", "encoder.camera.ipm.weight"}
+    assert {n for n, _ in model.named_buffers()} == {f"encoder.camera.ipm.{k}" for k in (
+        "weight", "m_crow", "m_col", "m_val", "mt_crow", "mt_col", "mt_val")}
 
 
 def test_camera_mode_reads_images_and_the_target_channel_only(rig_file):
@@ -180,3 +181,24 @@ def test_a_feature_painted_at_a_ground_points_pixel_lands_in_its_bev_cell(front_
     assert np.abs(lit - [i, j]).max() <= 6  # ... and nothing far from it (a feature cell covers metres far out)
     peak = np.unravel_index(np.argmax(bev), bev.shape)
     assert np.abs(np.array(peak) - [i, j]).max() <= 3
+
+
+@pytest.mark.parametrize("merge", ["mean", "best"])
+def test_the_sparse_ipm_equals_grid_sample_forward_and_backward(front_end, merge):
+    from multipark.camera.ipm import build_ipm
+    from multipark.model.camera_ipm import IPMSampler, grid_sample_reference
+
+    cfg, _, rig = front_end
+    ipm = build_ipm(rig, model_bev_config(cfg))
+    shape = backbone_shape(*rig.cameras[0].shape)
+    sampler = IPMSampler(ipm, STRIDE, shape, merge)
+    feats = torch.randn(2, len(rig.cameras), 3, *shape, generator=torch.Generator().manual_seed(4), requires_grad=True)
+    out = sampler(feats)
+    ref = grid_sample_reference(feats, ipm, STRIDE, merge)
+    assert out.shape == ref.shape and out.is_contiguous()
+    assert torch.allclose(out, ref, atol=1e-5)
+    assert out.abs().sum() > 0
+    g = torch.randn_like(out)
+    (got,) = torch.autograd.grad(out, feats, g)
+    (want,) = torch.autograd.grad(ref, feats, g)
+    assert torch.allclose(got, want, atol=1e-4)

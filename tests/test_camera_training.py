@@ -44,3 +44,38 @@ def test_a_camera_mode_config_trains_a_few_steps(tmp_path):
     batch = {k: v.unsqueeze(0) for k, v in item.items()}
     out = loaded.model(batch["bev"], batch["target_pose"], torch.zeros(1, 1, 3), images=batch["images"])
     assert out["occ_logits"].shape == (1, model.bev_height, model.bev_width)
+
+
+def test_warm_start_copies_the_matching_tensors_and_keeps_the_rest_fresh(tmp_path):
+    import pytest
+
+    from multipark.io.errors import InputError
+    from multipark.model import build_model
+    from multipark.training.warm_start import resolve_init_path, warm_start
+
+    geometry = dict(bev_height=40, bev_width=32, bev_resolution=0.8, bev_x_max=16.0, bev_y_max=12.8)
+    torch.manual_seed(0)
+    raster = build_model(tiny_config(**geometry))
+    torch.save({"model": raster.state_dict(), "config": {}}, tmp_path / "raster.pt")
+    torch.manual_seed(1)
+    camera = build_model(tiny_config(input_mode="camera", camera_rig=str(write_tiny_rig(tmp_path)),
+                                     camera_channels=(8, 8, 16), camera_features=8, **geometry))
+    before = {k: v.clone() for k, v in camera.state_dict().items()}
+    done = warm_start(camera, tmp_path / "raster.pt")
+    after, source = camera.state_dict(), raster.state_dict()
+    decoder = [k for k in after if k.startswith("decoder.")]
+    assert decoder and all(torch.equal(after[k], source[k]) for k in decoder)
+    assert done.copied >= len(decoder)
+    first_conv = [k for k in done.skipped_shape if k.startswith("encoder.bev_encoder.")]
+    assert first_conv  # the encoder's first convolution reads other channels: kept fresh
+    assert all(torch.equal(after[k], before[k]) for k in first_conv)
+    backbone = [k for k in after if ".camera.backbone." in k]
+    assert backbone and set(backbone) <= set(done.fresh)
+    assert all(torch.equal(after[k], before[k]) for k in backbone)
+    assert "init_from" in done.summary(tmp_path / "raster.pt")
+    torch.save({"model": {"other.weight": torch.zeros(2)}}, tmp_path / "other.pt")
+    with pytest.raises(InputError, match="no tensor"):
+        warm_start(camera, tmp_path / "other.pt")
+    with pytest.raises(FileNotFoundError, match="init_from"):
+        resolve_init_path(tmp_path / "missing.pt")
+    assert resolve_init_path("multipark_default.pt").name == "multipark_default.pt"  # a shipped checkpoint's name

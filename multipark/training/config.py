@@ -52,6 +52,7 @@ class TrainConfig:
     ckpt_every: int = 500  # write last.pt every this many steps (and at the end of a run)
     stop_at_step: int | None = None  # end this run at this global step (checkpoint written); resume=True continues
     progress: bool = True  # tqdm progress bar on rank 0
+    init_from: str | None = None  # checkpoint or weights file (or a shipped one's file name, e.g. multipark_default.pt) whose tensors of the same name and shape start a fresh run (multipark/training/warm_start.py); a resumed run reads last.pt instead
 
     def __post_init__(self) -> None:
         if isinstance(self.model, dict):

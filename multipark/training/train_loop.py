@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import random
 import shutil
+import sys
 import time
 from pathlib import Path
 
@@ -35,6 +36,7 @@ from multipark.training.perception_noise import PerceptionNoise
 from multipark.training.schedule import lr_multiplier
 from multipark.training.step import train_step
 from multipark.training.validation import ValHook, validate
+from multipark.training.warm_start import warm_start
 
 LOSS_COLUMNS = ("loss",) + IMITATION_KEYS + HEATMAP_KEYS + OUTCOME_KEYS + ("grad_norm",)
 
@@ -116,9 +118,13 @@ def _train(config: TrainConfig, dataset_train: Dataset, dataset_val: Dataset | N
     optimizer = make_optimizer(model, config)
     scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda s: lr_multiplier(config, s))
 
-    # --- resume
+    # --- resume, or a warm start from another run's weights
     step = 0
     last = out_dir / "last.pt"
+    if config.init_from and not (resume and last.exists()):
+        started = warm_start(model, config.init_from)
+        if info.is_main:
+            sys.stdout.write(started.summary(config.init_from) + "\n")
     if resume and last.exists():
         state = load_checkpoint(last, map_location=device)
         model.load_state_dict(state["model"])
