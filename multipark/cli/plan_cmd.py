@@ -26,7 +26,7 @@ def add_parser(sub) -> None:
                                    "scene bounds or overlaps occupied cells gets ok: false.")
     p.add_argument("scenes", help="scene file (.json)")
     p.add_argument("--out", required=True, help="plan file to write (.json)")
-    p.add_argument("--checkpoint", help="checkpoint or exported weights (default: the shipped checkpoint)")
+    p.add_argument("--checkpoint", help="checkpoint or exported weights; 'default' / 'camera': the shipped raster / camera-mode checkpoint (default: default)")
     p.add_argument("--method", choices=METHODS,
                    help="planner the checkpoint must hold (default: whatever it holds, see its model config)")
     p.add_argument("--top-k", type=int_within(1, MAX_TOP_K), default=4,

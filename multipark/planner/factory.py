@@ -1,4 +1,9 @@
-"""The learned planner a checkpoint asks for: raster mode or camera mode (``model.input_mode``)."""
+"""The learned planner a checkpoint asks for: raster mode or camera mode (``model.input_mode``).
+
+Checkpoints are named by path or by the shipped names of :func:`resolve_checkpoint`: ``default``
+(the raster checkpoint, :data:`~multipark.planner.learned.DEFAULT_CHECKPOINT`) and ``camera``
+(the camera-mode checkpoint, :data:`CAMERA_CHECKPOINT`).
+"""
 
 from __future__ import annotations
 
@@ -10,6 +15,34 @@ from multipark.planner.beam import BeamConfig
 from multipark.planner.learned import DEFAULT_CHECKPOINT, LearnedPlanner
 from multipark.planner.selection import SelectionConfig
 from multipark.training.perception_noise import NoiseConfig
+
+CAMERA_CHECKPOINT = DEFAULT_CHECKPOINT.parent / "multipark_camera.pt"  # the shipped camera-mode checkpoint
+CAMERA_TRAIN_COMMAND = ("multipark train --config multipark_camera --out runs/multipark_camera "
+                        "--export multipark/assets/multipark_camera.pt")
+SHIPPED_CHECKPOINTS = {"default": DEFAULT_CHECKPOINT, "camera": CAMERA_CHECKPOINT}  # names -> files
+
+
+def resolve_checkpoint(name_or_path: str | Path | None = None) -> Path:
+    """The checkpoint file a ``--checkpoint`` value means.
+
+    ``None`` is the shipped raster checkpoint; ``"default"`` and ``"camera"`` name the shipped
+    raster and camera-mode checkpoints (:data:`SHIPPED_CHECKPOINTS`) unless a file of that name
+    exists (a file wins); anything else is a path, returned as given (loading it reports a missing file).
+
+    Raises:
+        InputError: ``"camera"`` or ``"default"`` is asked for and the shipped file is not installed.
+    """
+    if name_or_path is None:
+        return DEFAULT_CHECKPOINT
+    path = Path(name_or_path)
+    name = str(name_or_path)
+    if name in SHIPPED_CHECKPOINTS and not path.exists():
+        shipped = SHIPPED_CHECKPOINTS[name]
+        if not shipped.exists():
+            how = f"train and export it: {CAMERA_TRAIN_COMMAND}" if name == "camera" else "reinstall multipark"
+            raise InputError(f"the shipped {name!r} checkpoint is not installed; {how}", file=str(shipped))
+        return shipped
+    return path
 
 
 def checkpoint_input_mode(path: str | Path) -> str:
@@ -32,11 +65,14 @@ def learned_planner(checkpoint: str | Path | None = None, *, top_k: int = 4, sel
     """A :class:`LearnedPlanner` for a raster checkpoint, a :class:`~multipark.planner.camera_planner.CameraPipeline`
     (a camera sensor seeded by ``camera_seed`` in front of a camera planner) for a camera-mode one.
 
+    ``checkpoint`` is a path or a shipped name (:func:`resolve_checkpoint`: ``default``, ``camera``).
+
     Raises:
-        InputError: perception errors asked of a camera-mode checkpoint (they corrupt rasters;
-            a camera planner's errors are its own).
+        FileNotFoundError: no such checkpoint file.
+        InputError: a shipped name whose file is not installed; perception errors asked of a
+            camera-mode checkpoint (they corrupt rasters; a camera planner's errors are its own).
     """
-    path = Path(checkpoint) if checkpoint is not None else DEFAULT_CHECKPOINT
+    path = resolve_checkpoint(checkpoint)
     opts = dict(top_k=top_k, selection=selection, decoding=decoding, beam_config=beam_config,
                 selection_config=selection_config, device=device)
     if checkpoint_input_mode(path) == "camera":
