@@ -46,7 +46,7 @@ def _scene_file(mutate):
 
 
 @pytest.mark.parametrize("mutate, field, scene", [
-    (lambda d: d.update(version=2), "version", None),
+    (lambda d: d.update(version=3), "version", None),
     (lambda d: d["scenes"][1].pop("start"), "start", "a-2"),
     (lambda d: d["scenes"][0]["target"].update(pose=[1, 2]), "target.pose", "a-1"),
     (lambda d: d["scenes"][1]["obstacles"][0].update(polygon=[[0, 0], [1, 1]]), "obstacles[0].polygon", "a-2"),

@@ -1,4 +1,4 @@
-"""The scene data model (scene JSON v1, DESIGN.md §2). World frame, metres, radians."""
+"""The scene data model (scene JSON v1, and v2 with movers; DESIGN.md §2). World frame, metres, radians."""
 
 from __future__ import annotations
 
@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from multipark.scenes.movers import Mover
 from multipark.vehicle import DEFAULT_VEHICLE, Vehicle
 
 DIFFICULTIES = ("normal", "complex", "extreme", "real")
@@ -52,15 +53,16 @@ class Scene:
     vehicle: Vehicle = DEFAULT_VEHICLE
     vehicle_given: bool = False  # whether the file named a vehicle (kept on write)
     extra: dict = field(default_factory=dict)  # unknown keys, kept on round-trip
+    movers: list[Mover] = field(default_factory=list)  # moving obstacles (scene v2); none in a v1 scene
 
     def obstacle_polygons(self) -> list[np.ndarray]:
         """The obstacle polygons, each ``(K, 2)``."""
         return [o.polygon for o in self.obstacles]
 
     def to_dict(self) -> dict:
-        """The scene-JSON v1 object."""
+        """The scene-JSON object: version 1, or version 2 with a ``movers`` list when the scene has movers."""
         d = {
-            "version": 1,
+            "version": 2 if self.movers else 1,
             "id": self.id,
             "difficulty": self.difficulty,
             "slot_type": self.slot_type,
@@ -72,6 +74,8 @@ class Scene:
         d["slots"] = [{"corners": _r(s.corners), "occupied": bool(s.occupied)} for s in self.slots]
         d["obstacles"] = [{"kind": o.kind, "polygon": _r(o.polygon)} for o in self.obstacles]
         d["bounds"] = _r(self.bounds)
+        if self.movers:
+            d["movers"] = [m.to_dict() for m in self.movers]
         d.update(self.extra)
         return d
 

@@ -41,6 +41,15 @@ segment's length) and slower than ``stop_speed`` it brakes to a hold; the segmen
 the car stands still no more than ``end_tolerance`` before the segment's end along it, or past the
 end (an overshoot: the gear does not allow going back; :meth:`SegmentTracker.overshoot` says how far).
 The alignment gives up after ``align_time`` (noise may keep the wheels from settling).
+
+A stop point (``stop_at`` of :meth:`SegmentTracker.control`, a distance along the segment; the
+yielding of :mod:`multipark.sim.yielding` gives it) caps the reference: the speeds over the horizon
+stay under the braking curve ``v ≤ sqrt(2 a_stop (stop_at − σ̄))`` at the reference's own distances
+``σ̄`` (integrated from the capped speeds, so the curvature is looked up where the capped reference
+is). Standing within ``end_tolerance`` of it, or having passed it, the car is braked to a hold (at
+the vehicle's limit where it still moves, mode ``yield``). After a stop point the reference speed
+rises from the car's own speed at no more than ``resume_accel`` until it meets the profile again.
+Without a stop point, and before the first one, none of this runs.
 """
 
 from __future__ import annotations
@@ -82,6 +91,8 @@ class MPCConfig:
     stop_speed: float = 0.05  # within end_tolerance of the end and slower than this: brake to a hold [m/s]
     align_tolerance: float = 0.02  # wheel angle error to reach at standstill before moving off [rad]
     align_time: float = 3.5  # longest alignment [s] (lock to lock takes 2.4 s at 0.5 rad/s)
+    stop_decel: float = 1.5  # deceleration of the braking curve to a stop point (control's stop_at) [m/s²]
+    resume_accel: float = 0.8  # after a stop point, the reference speed rises no faster than this [m/s²]
     eps: float = 1e-4  # OSQP absolute and relative tolerance
     max_iter: int = 400  # OSQP iterations per solve
 
@@ -92,7 +103,8 @@ class Control:
 
     accel: float  # acceleration command [m/s²], signed like the speed
     steer: float  # front-wheel angle command [rad]
-    mode: str  # "align" | "track" | "stop" | "fallback" (OSQP found no solution: brake, keep the wheels)
+    mode: str  # "align" | "track" | "stop" | "yield" (held at or braking past a stop point) | "fallback"
+    # (OSQP found no solution: brake, keep the wheels)
     sigma: float  # distance along the segment [m]
     lateral: float  # signed lateral offset from the reference [m]
     heading: float  # heading error [rad]
@@ -315,6 +327,7 @@ class SegmentTracker:
         self._aligning = 0.0  # time spent aligning the wheels [s]
         self._u_prev = (float(state.accel), 0.0)
         self._t_last: float | None = None
+        self._resuming = False  # a stop point was given: the reference speed ramps up from the car's
         self.mpc.reset()
 
     def errors(self, state: VehicleState) -> tuple[float, float, float]:
@@ -331,11 +344,14 @@ class SegmentTracker:
         """How far past the segment's end ``state`` stands [m] (0 when not past it)."""
         return max(self.errors(state)[0] - self.reference.length, 0.0)
 
-    def control(self, state: VehicleState) -> Control:
+    def control(self, state: VehicleState, stop_at: float | None = None, decel: float | None = None) -> Control:
         """The commands for the next simulation step from ``state`` (the state the commands will act on).
 
         Args:
             state: the vehicle (after any actuator delay has been predicted away by the caller).
+            stop_at: a distance along the segment [m] at which to stand still (a yield), or None to
+                follow the profile (exactly as without the argument).
+            decel: the braking curve's deceleration [m/s²]; None: ``MPCConfig.stop_decel``.
 
         Returns:
             The commands, the mode and the errors.
@@ -357,9 +373,18 @@ class SegmentTracker:
         if sigma >= length - c.end_tolerance and abs(state.v) < c.stop_speed and (self._moved or length <= 0.0):
             self._u_prev = (0.0, 0.0)
             return Control(brake, state.steer, "stop", sigma, e_y, e_psi)
+        if stop_at is not None:
+            self._resuming = True
+            if sigma >= stop_at or sigma >= stop_at - c.end_tolerance and abs(state.v) < c.stop_speed:
+                self._u_prev = (0.0, 0.0)
+                self.mpc.reset()
+                return Control(brake, state.steer, "yield", sigma, e_y, e_psi)
         n, h = c.horizon, c.dt
         t0 = float(prof.time_at(min(max(sigma, 0.0), length)))
         s_ref, v_ref = prof.at_time(t0 + h * np.arange(n + 1))
+        if self._resuming:
+            s_ref, v_ref = self._capped(s_ref, v_ref, abs(state.v), stop_at,
+                                        c.stop_decel if decel is None else float(decel))
         kappa = ref.curvature_at(s_ref)
         xi0 = np.array([sigma - s_ref[0], e_y, e_psi, state.v, state.steer])
         shift = 0 if self._t_last is None else int(round((state.t - self._t_last) / h))
@@ -372,3 +397,42 @@ class SegmentTracker:
         self._u_prev = (a, w)
         steer = min(max(state.steer + w * self.sim.dt, -self.mpc.max_steer), self.mpc.max_steer)
         return Control(a, steer, "track", sigma, e_y, e_psi)
+
+    def _capped(self, s_ref: np.ndarray, v_ref: np.ndarray, speed: float, stop_at: float | None,
+                decel: float) -> tuple[np.ndarray, np.ndarray]:
+        """The horizon's reference under the braking curve to ``stop_at`` and the resume ramp.
+
+        Args:
+            s_ref, v_ref: ``(N + 1,)`` the profile's distances [m] and (unsigned) speeds [m/s].
+            speed: the car's speed [m/s] (unsigned), where the ramp starts.
+            stop_at: the stop point [m], or None (the ramp only).
+            decel: the braking curve's deceleration [m/s²].
+
+        Returns:
+            ``(N + 1,)`` distances and speeds: ``v_k ≤ v_ref_k``, ``v_k ≤ speed + resume_accel · k h``
+            and, with a stop point, ``v_{k+1}² ≤ 2 a (stop_at − s_{k+1})`` with
+            ``s_{k+1} = s_k + h (v_k + v_{k+1}) / 2`` (exact on the curve: constant deceleration ``a``).
+        """
+        h, n = self.config.dt, len(s_ref) - 1
+        ramp = speed + self.config.resume_accel * h * np.arange(n + 1)
+        tol = self.config.stop_speed
+        if stop_at is None and v_ref[0] <= speed + tol and (v_ref <= ramp + tol).all():
+            self._resuming = False  # caught up with the profile
+            return s_ref, v_ref
+        s_out, v_out = np.empty(n + 1), np.empty(n + 1)
+        s, v = float(s_ref[0]), min(float(v_ref[0]), float(ramp[0]))
+        if stop_at is not None:
+            v = min(v, math.sqrt(2.0 * decel * max(stop_at - s, 0.0)))
+        s_out[0], v_out[0] = s, v
+        ah = decel * h
+        for k in range(1, n + 1):
+            w = min(float(v_ref[k]), float(ramp[k]))
+            if stop_at is not None:  # largest w with w² ≤ 2a (stop − s − h (v + w) / 2)
+                disc = ah * ah - 4.0 * (ah * v - 2.0 * decel * (stop_at - s))
+                w = min(w, max(0.5 * (math.sqrt(disc) - ah), 0.0) if disc > 0.0 else 0.0)
+            s = s + 0.5 * h * (v + w)
+            if stop_at is not None:
+                s = min(s, max(stop_at, float(s_ref[0])))
+            v = w
+            s_out[k], v_out[k] = s, v
+        return s_out, v_out
