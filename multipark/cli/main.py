@@ -10,6 +10,7 @@ from multipark.cli import (
     camera_data_cmd,
     dataset_cmd,
     demo_cmd,
+    drive_cmd,
     evaluate_cmd,
     expert_cmd,
     plan_cmd,
@@ -23,7 +24,7 @@ from multipark.cli.args import OneLineParser
 from multipark.io.errors import InputError
 
 VERBS = (scenes_cmd, show_cmd, expert_cmd, dataset_cmd, suites_cmd, train_cmd, plan_cmd, evaluate_cmd, benchmark_cmd,
-         demo_cmd, render_cmd, camera_data_cmd)
+         demo_cmd, render_cmd, camera_data_cmd, drive_cmd)
 
 
 def build_parser() -> OneLineParser:

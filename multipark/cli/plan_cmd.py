@@ -26,6 +26,13 @@ def add_parser(sub) -> None:
                                    "scene bounds or overlaps occupied cells gets ok: false.")
     p.add_argument("scenes", help="scene file (.json)")
     p.add_argument("--out", required=True, help="plan file to write (.json)")
+    add_learned_options(p)
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    p.set_defaults(run=run)
+
+
+def add_learned_options(p) -> None:
+    """The options that build a learned planner (``plan``, ``drive``): checkpoint, decoding, selection, inputs."""
     p.add_argument("--checkpoint", help="checkpoint or exported weights; 'default' / 'camera': the shipped raster / camera-mode checkpoint (default: default)")
     p.add_argument("--method", choices=METHODS,
                    help="planner the checkpoint must hold (default: whatever it holds, see its model config)")
@@ -58,23 +65,21 @@ def add_parser(sub) -> None:
     p.add_argument("--camera-seed", type=int, default=0,
                    help="camera-mode checkpoints: seed of the rendered images' look (default: 0)")
     p.add_argument("--threads", type=positive_int, default=1, help="torch threads (default: 1)")
-    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
-    p.set_defaults(run=run)
 
 
-def run(args) -> int:
+def learned_planner_from_args(args, scenes: list, scenes_file: str) -> tuple[object, dict]:
+    """The learned planner :func:`add_learned_options` describes, checked against the scenes' vehicles, and
+    its settings for the output file.
+
+    Raises:
+        InputError: no such or no usable checkpoint, options it does not support, another vehicle.
+    """
     import torch
 
-    from multipark.io.plan_io import write_plans
-    from multipark.io.scene_io import read_scenes
-    from multipark.plan import PlanFile
     from multipark.planner.factory import learned_planner
     from multipark.planner.learned import DEFAULT_CHECKPOINT
-    from multipark.planner.run import plan_scenes
     from multipark.training.perception_noise import load_noise_config
 
-    check_writable(args.out)
-    scenes = read_scenes(args.scenes, require_scenes=True)
     torch.set_num_threads(args.threads)
     ckpt = args.checkpoint or DEFAULT_CHECKPOINT
     beam = BeamConfig(width=args.beam_width, branch=args.beam_branch, max_segments=args.beam_segments)
@@ -93,8 +98,7 @@ def run(args) -> int:
     for s in scenes:
         why = planner.vehicle_problem(s)
         if why is not None:
-            raise InputError(f"{why}; checkpoint {ckpt}", file=args.scenes, scene=s.id, field="vehicle")
-    plans = plan_scenes(planner, scenes, progress=not args.no_progress, desc="plan")
+            raise InputError(f"{why}; checkpoint {ckpt}", file=scenes_file, scene=s.id, field="vehicle")
     settings = {"checkpoint": str(ckpt), "top_k": args.top_k, "selection": args.selection,
                 "decoding": planner.decoding, **({"clear_first": True} if args.clear_first else {})}
     if errors is not None and errors.enabled:
@@ -103,6 +107,19 @@ def run(args) -> int:
         settings["camera"] = {"rig": str(planner.planner.model_config.camera_rig), "seed": args.camera_seed}
     if planner.decoding == "beam":
         settings["beam"] = {"width": beam.width, "branch": beam.branch, "max_segments": beam.max_segments}
+    return planner, settings
+
+
+def run(args) -> int:
+    from multipark.io.plan_io import write_plans
+    from multipark.io.scene_io import read_scenes
+    from multipark.plan import PlanFile
+    from multipark.planner.run import plan_scenes
+
+    check_writable(args.out)
+    scenes = read_scenes(args.scenes, require_scenes=True)
+    planner, settings = learned_planner_from_args(args, scenes, args.scenes)
+    plans = plan_scenes(planner, scenes, progress=not args.no_progress, desc="plan")
     write_plans(args.out, PlanFile(planner=planner.name, plans=plans, extra=settings))
     sys.stdout.write(f"planned {sum(p.ok for p in plans)}/{len(plans)} scenes; wrote {args.out}\n")
     return 0
