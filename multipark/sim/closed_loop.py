@@ -44,7 +44,7 @@ from multipark.planner.base import Planner
 from multipark.scenes.model import Scene
 from multipark.sim.mpc import MPCConfig, SegmentTracker
 from multipark.sim.reference import SegmentReference
-from multipark.sim.tracking import _predicted
+from multipark.sim.tracking import _predicted, command
 from multipark.sim.vehicle_model import SimConfig, VehicleSimulator, VehicleState
 from multipark.sim.velocity import VelocityConfig, plan_velocity
 from multipark.sim.yielding import YieldConfig, Yielder
@@ -173,13 +173,8 @@ class ClosedLoopDriver:
                 return "done"
             if car.state.t >= c.time_limit:
                 return "timeout"
-            if yielder is None:
-                cmd = tracker.control(state)
-            else:
-                if steps % yielder.config.check_every == 0:
-                    stop_at = yielder.update(state, ref, tracker.errors(state)[0], state.t, profile)
-                cmd = tracker.control(state, stop_at, yielder.config.decel)
-                steps += 1
+            cmd, stop_at = command(tracker, state, yielder, steps, stop_at, profile)
+            steps += 1
             now = car.step(cmd.accel, cmd.steer)
             run.record(now)
             if self._hits(world, scene, now):

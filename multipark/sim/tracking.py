@@ -22,7 +22,7 @@ import numpy as np
 
 from multipark.plan import Path
 from multipark.scenes.movers import Mover
-from multipark.sim.mpc import MPCConfig, SegmentTracker
+from multipark.sim.mpc import Control, MPCConfig, SegmentTracker
 from multipark.sim.reference import SegmentReference
 from multipark.sim.vehicle_model import SimConfig, VehicleSimulator, VehicleState
 from multipark.sim.velocity import VelocityConfig, plan_velocity
@@ -121,13 +121,8 @@ def drive_path(path: Path, vehicle: Vehicle = DEFAULT_VEHICLE, sim: SimConfig | 
             if car.state.t >= limit:
                 reason = "timeout"
                 break
-            if yielder is None:
-                cmd = tracker.control(state)
-            else:
-                if steps % yielder.config.check_every == 0:
-                    stop_at = yielder.update(state, ref, tracker.errors(state)[0], state.t, prof)
-                cmd = tracker.control(state, stop_at, yielder.config.decel)
-                steps += 1
+            cmd, stop_at = command(tracker, state, yielder, steps, stop_at, prof)
+            steps += 1
             modes[cmd.mode] = modes.get(cmd.mode, 0) + 1
             now = car.step(cmd.accel, cmd.steer)
             rows.append(now.row())
@@ -138,6 +133,18 @@ def drive_path(path: Path, vehicle: Vehicle = DEFAULT_VEHICLE, sim: SimConfig | 
                        overshoots=over, planned_time=planned, modes=modes, mpc_solves=tracker.mpc.solves,
                        mpc_iterations=tracker.mpc.iterations,
                        events=list(yielder.events) if yielder is not None else [])
+
+
+def command(tracker: SegmentTracker, state: VehicleState, yielder: Yielder | None, step: int, stop_at: float | None,
+            profile) -> tuple[Control, float | None]:
+    """The tracker's command for ``state`` and the stop point it honours: without a yielder the
+    profile's; with one, its stop point, checked again every ``check_every`` steps (``step`` counts
+    the segment's steps from 0) and held in between."""
+    if yielder is None:
+        return tracker.control(state), None
+    if step % yielder.config.check_every == 0:
+        stop_at = yielder.update(state, tracker.reference, tracker.errors(state)[0], state.t, profile)
+    return tracker.control(state, stop_at, yielder.config.decel), stop_at
 
 
 def _predicted(car: VehicleSimulator) -> VehicleState:
