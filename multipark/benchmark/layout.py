@@ -3,6 +3,9 @@
     OUT/runs/NAME/        training run (final.pt, last.pt, config.yaml, train.csv, benchmark.json)
     OUT/plans/NAME/SET.json    plans of a run (or of the expert) on a test set
     OUT/metrics/NAME/SET.json  their scores (multipark evaluate's JSON)
+    OUT/plans/NAME/drives-SET.json    closed-loop drives of a run on a fixed suite (drive JSON; while
+                                      driving, the finished ones in drives-SET.json.partial.jsonl)
+    OUT/metrics/NAME/drives-SET.json  their closed-loop scores (multipark evaluate's JSON on drives)
     OUT/timing/table_II.json   Table II's measurements
     OUT/tables/table_N.md, .csv
     OUT/figures/methods.png    the figure (methods.json: what it shows, to redraw it only on change)
@@ -33,6 +36,14 @@ class Layout:
 
     def metrics(self, run: str, test_set: str) -> Path:
         return self.root / "metrics" / run / f"{test_set}.json"
+
+    def drives(self, run: str, test_set: str) -> Path:
+        """The closed-loop drive file of a run (or of the expert) on a test set, beside its plans."""
+        return self.root / "plans" / run / f"drives-{test_set}.json"
+
+    def drive_metrics(self, run: str, test_set: str) -> Path:
+        """The closed-loop scores of those drives, beside the open-loop scores."""
+        return self.root / "metrics" / run / f"drives-{test_set}.json"
 
     def timing(self) -> Path:
         return self.root / "timing" / "table_II.json"

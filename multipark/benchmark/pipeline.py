@@ -2,7 +2,9 @@
 
 Each run is trained and then planned and scored before the next starts, and the tables and
 ``results.md`` are rewritten after each, so a long benchmark shows its results as they come
-and a killed one resumes where it stopped (see :mod:`multipark.benchmark.runner`).
+and a killed one resumes where it stopped (see :mod:`multipark.benchmark.runner`). The runs of
+the spec's ``closed_loop`` section are also driven in closed loop right after their plans
+(:mod:`multipark.benchmark.closed_loop`), for Table I's closed-loop columns.
 """
 
 from __future__ import annotations
@@ -11,6 +13,8 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+from multipark.benchmark.closed_loop import ClosedLoopStore, driven_folders
+from multipark.benchmark.closed_loop_report import closed_loop_section
 from multipark.benchmark.eval_sets import EvalSet, load_eval_sets
 from multipark.benchmark.figure import draw_methods
 from multipark.benchmark.layout import Layout
@@ -18,7 +22,7 @@ from multipark.benchmark.report import DataFacts, render
 from multipark.benchmark.runner import Runner
 from multipark.benchmark.runs import Run, check_run_folder, resolve_runs
 from multipark.benchmark.spec import EXPERT, TABLE_IDS, BenchmarkSpec
-from multipark.benchmark.tables import Table, build_tables
+from multipark.benchmark.tables import MetricStore, Table, build_tables
 from multipark.benchmark.timing import measure, timing_fresh
 from multipark.dataset.splits import SUITE_DIFFICULTIES
 from multipark.io.atomic import read_json, write_bytes_atomic
@@ -38,6 +42,7 @@ class Options:
     threads: int | None = None  # torch threads for training and planning
     docs: Path | None = None  # also write results.md here (the figure beside it)
     progress: bool = True
+    closed_loop: bool = True  # drive the spec's closed_loop runs (False: --no-closed-loop, as without the section)
 
 
 def check_options(spec: BenchmarkSpec, runs: dict[str, Run], options: Options) -> tuple[list[str], list[Run], bool]:
@@ -53,6 +58,8 @@ def check_options(spec: BenchmarkSpec, runs: dict[str, Run], options: Options) -
         if t not in spec.tables:
             raise InputError(f"table {t} is not in the spec (it has {', '.join(spec.tables)})", file=spec.path)
     wanted = [name for t in tables for name in spec.tables[t].rows.values()]
+    if closed_loop_on(spec, options) and "I" in tables:  # the closed-loop columns are Table I's
+        wanted += list(spec.closed_loop.runs)
     if options.runs is not None:
         known = [EXPERT, *runs]
         for name in options.runs:
@@ -63,6 +70,20 @@ def check_options(spec: BenchmarkSpec, runs: dict[str, Run], options: Options) -
     return tables, owners, EXPERT in wanted
 
 
+def closed_loop_on(spec: BenchmarkSpec, options: Options) -> bool:
+    """Whether this call has a closed loop: the spec lists runs to drive and ``--no-closed-loop`` was not given."""
+    return options.closed_loop and spec.closed_loop.enabled
+
+
+def driven_runs(spec: BenchmarkSpec, runs: dict[str, Run], options: Options, tables: list[str]) -> set[str]:
+    """The run folders (and ``expert``) this call drives: the spec's closed-loop runs when Table I is made, those
+    of ``--runs`` only when it is given."""
+    if not closed_loop_on(spec, options) or "I" not in tables:
+        return set()
+    names = [n for n in spec.closed_loop.runs if options.runs is None or n in options.runs]
+    return {EXPERT if n == EXPERT else runs[n].name for n in names}
+
+
 class Benchmark:
     """The state of one call: spec, resolved runs, output folder, test sets."""
 
@@ -71,6 +92,8 @@ class Benchmark:
         self.options = options
         self.runs = resolve_runs(spec)
         self.tables, self.todo, self.expert = check_options(spec, self.runs, options)
+        self.closed_loop = closed_loop_on(spec, options)
+        self.drive = driven_runs(spec, self.runs, options, self.tables)
         self.layout = Layout(Path(options.out))
         self.runner = Runner(spec, self.layout, threads=options.threads, progress=options.progress)
         self.sets: dict[str, EvalSet] = {}
@@ -80,8 +103,11 @@ class Benchmark:
             check_run_folder(run, self.layout.run_dir(run.name))
 
     def all_runs(self) -> list[Run]:
-        """Every run the spec's tables name (owners, spec order), for the report."""
-        names = [n for t in self.spec.tables.values() for n in t.rows.values() if n != EXPERT]
+        """Every run the spec's tables name (owners, spec order), then those only driven, for the report."""
+        names = [n for t in self.spec.tables.values() for n in t.rows.values()]
+        if self.closed_loop:
+            names += list(self.spec.closed_loop.runs)
+        names = [n for n in names if n != EXPERT]
         return list(dict.fromkeys(self.runs[n] for n in names))
 
     def run(self) -> dict[str, Table]:
@@ -91,6 +117,8 @@ class Benchmark:
             self.sets, self.notes = load_eval_sets(self.spec)
             if self.expert:
                 self.runner.evaluate_expert(self.sets)
+                if EXPERT in self.drive:
+                    self.runner.drive(EXPERT, self.sets)
         tables: dict[str, Table] = {}
         for i, run in enumerate(self.todo, 1):
             also = f" (also {', '.join(run.names[1:])})" if len(run.names) > 1 else ""
@@ -100,6 +128,8 @@ class Benchmark:
                 self.runner.train(run)
             if o.evaluate and self.layout.checkpoint(run.name).exists():
                 self.runner.evaluate_run(run, self.sets)
+                if run.name in self.drive:
+                    self.runner.drive(run.name, self.sets)
                 tables = self.write_outputs(figure=False)
             elif o.evaluate:
                 sys.stdout.write(f"benchmark: {run.name} is not trained yet; its cells stay pending\n")
@@ -133,7 +163,12 @@ class Benchmark:
         """Every table of the spec (complete ones to files, stale files of pending ones removed), the figure (when
         Table I is asked for), results.md and the docs copy."""
         record, pending = self.timing()
-        tables = build_tables(self.spec, self.runs, self.layout, self.sets, list(self.spec.tables), record, pending)
+        closed = (ClosedLoopStore(self.spec, self.layout, self.sets, driven_folders(self.spec, self.runs))
+                  if self.closed_loop else None)
+        tables = build_tables(self.spec, self.runs, self.layout, self.sets, list(self.spec.tables), record, pending,
+                              closed)
+        section = None if closed is None else closed_loop_section(
+            self.spec, self.runs, self.sets, MetricStore(self.spec, self.layout, self.sets), closed)
         for t in tables.values():
             for ext, text in (("md", t.markdown), ("csv", t.csv)):
                 path = self.layout.table(t.id, ext)
@@ -145,21 +180,22 @@ class Benchmark:
         fig = self.layout.figure()
         if figure and "I" in self.tables:
             draw_methods(self.layout, self.spec, self.runs, self.sets)
-        self._write_results(tables, self.layout.results(), "figures/methods.png" if fig.exists() else None)
+        self._write_results(tables, self.layout.results(), "figures/methods.png" if fig.exists() else None, section)
         if self.options.docs is not None and figure:
-            self._write_docs(tables, fig)
+            self._write_docs(tables, fig, section)
         return tables
 
-    def _render(self, tables: dict[str, Table], figure: str | None) -> str:
+    def _render(self, tables: dict[str, Table], figure: str | None, closed_loop: list[str] | None) -> str:
         return render(command=self.options.command, spec=self.spec, runs=self.all_runs(), layout=self.layout,
                       sets=self.sets, notes=self.notes, tables=tables, figure=figure, facts=self.facts,
-                      threads=self.options.threads)
+                      threads=self.options.threads, closed_loop=closed_loop)
 
-    def _write_results(self, tables: dict[str, Table], path: Path, figure: str | None) -> None:
+    def _write_results(self, tables: dict[str, Table], path: Path, figure: str | None,
+                       closed_loop: list[str] | None) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
-        write_bytes_atomic(path, self._render(tables, figure).encode("utf-8"))
+        write_bytes_atomic(path, self._render(tables, figure, closed_loop).encode("utf-8"))
 
-    def _write_docs(self, tables: dict[str, Table], fig: Path) -> None:
+    def _write_docs(self, tables: dict[str, Table], fig: Path, closed_loop: list[str] | None) -> None:
         """``--docs PATH``: results.md there, the figure as ``PATH-without-suffix/methods.png``."""
         docs = self.options.docs
         link = None
@@ -168,7 +204,7 @@ class Benchmark:
             target.parent.mkdir(parents=True, exist_ok=True)
             write_bytes_atomic(target, fig.read_bytes())
             link = f"{target.parent.name}/{target.name}"
-        self._write_results(tables, docs, link)
+        self._write_results(tables, docs, link, closed_loop)
         sys.stdout.write(f"benchmark: wrote {docs}\n")
 
 

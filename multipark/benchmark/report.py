@@ -1,4 +1,5 @@
-"""``results.md``: the command, the machine, the data, the seeds, the budget, the tables and the figure."""
+"""``results.md``: the command, the machine, the data, the seeds, the budget, the tables, the closed loop (when
+the spec drives runs) and the figure."""
 
 from __future__ import annotations
 
@@ -152,8 +153,9 @@ def _budget_lines(spec: BenchmarkSpec, runs: list[Run], layout: Layout) -> list[
 
 def render(*, command: str, spec: BenchmarkSpec, runs: list[Run], layout: Layout, sets: dict[str, EvalSet],
            notes: list[str], tables: dict[str, Table], figure: str | None, facts: DataFacts,
-           threads: int | None) -> str:
-    """The Markdown of ``results.md``; ``figure`` is the picture's link relative to the file (``None``: pending)."""
+           threads: int | None, closed_loop: list[str] | None = None) -> str:
+    """The Markdown of ``results.md``; ``figure`` is the picture's link relative to the file (``None``: pending);
+    ``closed_loop`` the lines of the closed-loop section (``None``: no closed loop, no section)."""
     lines = ["# Benchmark results: the paper's Tables I–V on our data", "",
              "Written by `multipark benchmark`; regenerate it, never edit it by hand.", "",
              "## Command", "", "```bash", command, "```", "",
@@ -184,6 +186,7 @@ def render(*, command: str, spec: BenchmarkSpec, runs: list[Run], layout: Layout
             lines += [t.markdown("###").rstrip(), "", f"Pending (\"–\" cells); missing: {', '.join(t.missing)}.", ""]
         else:
             lines += [f"### Table {t.id}: {t.title}", "", f"Pending; missing: {', '.join(t.missing)}.", ""]
+    lines += closed_loop or []
     lines += ["## Figure", ""]
     shown = [es.scenes[spec.figure.index].id for es in sets.values() if spec.figure.index < len(es.scenes)]
     if figure:

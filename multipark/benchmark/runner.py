@@ -5,6 +5,8 @@
 - Plans (``OUT/plans/NAME/SET.json``) are redone only when missing, older than the checkpoint
   or the scene file, or made for other scenes; scores (``OUT/metrics/NAME/SET.json``) only when
   missing, older than their plans, or for other scenes. Every file is written atomically.
+- Closed loop (:mod:`multipark.benchmark.closed_loop`): the runs of ``closed_loop.runs`` drive
+  with the very planner their plans are made with (:meth:`Runner.planner`).
 """
 
 from __future__ import annotations
@@ -95,6 +97,7 @@ class Runner:
         self.threads = threads
         self.progress = progress
         self._data: dict[str, tuple] = {}  # opened datasets of this call, by their data section and shapes
+        self._planner: tuple[str, object] | None = None  # the last planner built: (run, planner)
 
     # ------------------------------------------------------------------ training
     def train(self, run: Run) -> Path | None:
@@ -137,31 +140,58 @@ class Runner:
     def _set_plan_threads(self) -> None:
         torch.set_num_threads(self.threads or 1)
 
+    def planner(self, run: str):
+        """The planner of ``run`` (a run folder, or ``expert``) with the spec's settings, as its plans and drives
+        are made: the expert with the spec's budget, a learned run's ``final.pt`` via :func:`make_planner`. The
+        last one built is kept, so the plans and the drives of a run in one call use the same object."""
+        if self._planner is not None and self._planner[0] == run:
+            return self._planner[1]
+        if run == EXPERT:
+            from multipark.expert.planner import ExpertPlanner
+
+            e = self.spec.expert
+            planner = ExpertPlanner(time_limit=e.time_limit, max_expansions=e.max_expansions)
+        else:
+            self._set_plan_threads()
+            planner = make_planner(self.spec, self.layout.checkpoint(run))
+        self._planner = (run, planner)
+        return planner
+
+    def planner_name(self, run: str, planner) -> str:
+        """The planner name the plan (and drive) files of ``run`` carry."""
+        return EXPERT if run == EXPERT else planner.name
+
     def evaluate_run(self, run: Run, sets: dict[str, EvalSet]) -> None:
         """Plan (when stale) and score (when stale) ``run``'s checkpoint on every test set."""
         ckpt = self.layout.checkpoint(run.name)
-        planner = None
         for es in sets.values():
             if not plans_fresh(self.layout, self.spec, run.name, es):
-                if planner is None:
-                    self._set_plan_threads()
-                    planner = make_planner(self.spec, ckpt)
+                planner = self.planner(run.name)
                 plans = plan_scenes(planner, es.scenes, progress=self.progress, desc=f"plan {run.name}/{es.name}")
-                self._write_plans(run.name, es, planner.name, plans, {"checkpoint": str(ckpt)})
+                self._write_plans(run.name, es, self.planner_name(run.name, planner), plans,
+                                  {"checkpoint": str(ckpt)})
             self._score(run.name, es)
 
     def evaluate_expert(self, sets: dict[str, EvalSet]) -> None:
         """Plan (when stale) and score (when stale) the expert on every test set."""
-        from multipark.expert.planner import ExpertPlanner
-
-        e = self.spec.expert
         for es in sets.values():
             if not plans_fresh(self.layout, self.spec, EXPERT, es):
                 sys.stdout.write(f"benchmark: expert on {es.name} ({len(es.scenes)} scenes)\n")
-                plans = plan_scenes(ExpertPlanner(time_limit=e.time_limit, max_expansions=e.max_expansions), es.scenes, workers=e.workers,
+                plans = plan_scenes(self.planner(EXPERT), es.scenes, workers=self.spec.expert.workers,
                                     progress=self.progress, desc=f"expert/{es.name}")
                 self._write_plans(EXPERT, es, EXPERT, plans, {})
             self._score(EXPERT, es)
+
+    def drive(self, run: str, sets: dict[str, EvalSet]) -> None:
+        """Drive (when stale) and score (when stale) ``run`` (a run folder or ``expert``) in closed loop on the
+        fixed suites, with the planner of :meth:`planner`."""
+        from multipark.benchmark.closed_loop import drive_and_score
+
+        def build():
+            planner = self.planner(run)
+            return planner, self.planner_name(run, planner)
+
+        drive_and_score(self.layout, self.spec, run, sets, build, progress=self.progress)
 
     def _write_plans(self, run: str, es: EvalSet, planner: str, plans: list, extra: dict) -> None:
         from multipark.io.plan_io import write_plans

@@ -3,6 +3,8 @@
 A run is a name, a packaged (or any) training config as its base, and field overrides with
 dotted keys (``model.use_occ: false``). A table lists its rows as ``label: run name``; the
 reserved run name ``expert`` is the privileged expert planner (Table I's reference row).
+The optional ``closed_loop`` section names the runs whose planners also drive the simulated car
+(Table I's closed-loop columns); absent or with no runs, nothing is driven.
 Every field is checked when the file is read: a bad one is refused with an
 :class:`~multipark.io.errors.InputError` naming the file and the field.
 """
@@ -118,6 +120,33 @@ class FigureSpec:
 
 
 @dataclass
+class ClosedLoopSpec:
+    """Table I's closed-loop columns: runs whose planners drive the simulated car on the fixed suites.
+
+    Each listed run's planner, built as for its plans, drives with
+    :class:`~multipark.sim.closed_loop.ClosedLoopDriver` (as ``multipark drive``); see
+    :mod:`multipark.benchmark.closed_loop`. No runs (or no section): no driving, no columns.
+    """
+
+    runs: tuple[str, ...] = ()  # spec run names to drive ("expert": the expert planner); empty: off
+    scenes: int | None = 100  # the first this many scenes of each fixed suite (null: all the open loop uses)
+    workers: int = 2  # scenes driven in parallel (processes, one torch thread each)
+    replan: bool = True  # replan at gear shifts, after drifting, after stopping short (false: the first plan only)
+
+    def __post_init__(self) -> None:
+        self.runs = tuple(self.runs)
+        if self.scenes is not None and self.scenes < 1:
+            raise ValueError("scenes must be >= 1 (or null)")
+        if self.workers < 1:
+            raise ValueError("workers must be >= 1")
+
+    @property
+    def enabled(self) -> bool:
+        """Whether any run is driven."""
+        return bool(self.runs)
+
+
+@dataclass
 class RunSpec:
     """One training run: a base config and the fields it overrides."""
 
@@ -149,11 +178,12 @@ class BenchmarkSpec:
     figure: FigureSpec
     runs: dict[str, RunSpec]
     tables: dict[str, TableSpec]
+    closed_loop: ClosedLoopSpec = field(default_factory=ClosedLoopSpec)
 
 
 _SECTIONS = {"budget": Budget, "suites": SuiteSpec, "dlp": DLPSpec, "planner": PlannerSpec, "expert": ExpertSpec,
              "timing": TimingSpec, "figure": FigureSpec}
-_TOP = set(_SECTIONS) | {"seed", "common", "runs", "tables"}
+_TOP = set(_SECTIONS) | {"seed", "common", "runs", "tables", "closed_loop"}
 
 
 def _build(cls, values, where: str):
@@ -218,6 +248,28 @@ def _tables(values, runs: dict[str, RunSpec]) -> dict[str, TableSpec]:
     return out
 
 
+def _closed_loop(values, runs: dict[str, RunSpec], tables: dict[str, TableSpec]) -> ClosedLoopSpec:
+    """The ``closed_loop`` section, its runs checked against the spec's (``expert`` allowed)."""
+    where = "closed_loop"
+    for key in ("scenes", "workers"):  # ranges named by their field (the dataclass would name the section)
+        v = values.get(key) if isinstance(values, dict) else None
+        if isinstance(v, int) and not isinstance(v, bool) and v < 1:
+            raise InputError(f"must be >= 1, got {v}", field=f"{where}.{key}")
+    spec = _build(ClosedLoopSpec, values, where)
+    seen: set[str] = set()
+    for i, name in enumerate(spec.runs):
+        field_name = f"{where}.runs[{i}]"
+        _check_name(name, field_name)
+        if name != EXPERT and name not in runs:
+            raise InputError(f"unknown run {name!r} (known: {', '.join([EXPERT, *runs])})", field=field_name)
+        if name in seen:
+            raise InputError(f"run {name!r} is listed twice", field=field_name)
+        seen.add(name)
+    if spec.runs and "I" not in tables:
+        raise InputError("the closed-loop columns are Table I's: the spec needs a Table I", field=f"{where}.runs")
+    return spec
+
+
 def load_spec(path: str | Path) -> BenchmarkSpec:
     """Read and check a benchmark YAML.
 
@@ -250,6 +302,8 @@ def load_spec(path: str | Path) -> BenchmarkSpec:
         sections = {name: _build(cls, data.get(name) or {}, name) for name, cls in _SECTIONS.items()}
         runs = _runs(data.get("runs"))
         tables = _tables(data.get("tables"), runs)
+        closed_loop = _closed_loop(data.get("closed_loop") or {}, runs, tables)
     except InputError as e:
         raise e.located(file=str(path)) from None
-    return BenchmarkSpec(path=str(path), seed=seed, common=common, runs=runs, tables=tables, **sections)
+    return BenchmarkSpec(path=str(path), seed=seed, common=common, runs=runs, tables=tables, closed_loop=closed_loop,
+                         **sections)

@@ -4,6 +4,8 @@ A table is built only from up-to-date files (:func:`~multipark.benchmark.runner.
 every cell it cannot fill is listed in ``Table.missing`` and the table is pending, never
 filled with a guess. ``overall`` pools the scenes of the three fixed suites (metrics
 aggregated over their per-scene rows, as ``multipark evaluate`` does over one file).
+With a closed loop (:mod:`multipark.benchmark.closed_loop`), Table I's suite and overall
+blocks gain closed-loop columns (:data:`CLOSED_LOOP_COLUMNS`), "–" for runs that are not driven.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from multipark.benchmark.closed_loop import ClosedLoopStore, driven_scenes
 from multipark.benchmark.eval_sets import DLP, EvalSet
 from multipark.benchmark.layout import Layout
 from multipark.benchmark.runner import metrics_fresh
@@ -53,6 +56,12 @@ METRICS: dict[str, tuple[str, Callable[[float], str]]] = {
 TABLE_I_METRICS = tuple(METRICS)
 TABLE_III_METRICS = ("long_offset", "lat_offset", "orie_offset_deg")
 TABLE_IV_METRICS = ("cover_rate", "coll_rate", "succ_rate")
+# Table I's closed-loop columns: closed-loop metric key -> (header, CSV key, formatter)
+CLOSED_LOOP_COLUMNS: dict[str, tuple[str, str, Callable[[float], str]]] = {
+    "succ_rate": ("CL succ. (%)", "cl_succ_rate", _pct(1)),
+    "coll_rate": ("CL coll. rate (%)", "cl_coll_rate", _pct(1)),
+    "time_to_park_median": ("CL time to park, median (s)", "cl_time_to_park_median", _num(1)),
+}
 
 
 @dataclass
@@ -169,6 +178,40 @@ def metric_block(store: MetricStore, runs: dict[str, Run], rows: dict[str, str],
     return Block(subtitle=subtitle, header=header, rows=out, records=records)
 
 
+def add_closed_loop(block: Block, closed: ClosedLoopStore, runs: dict[str, Run], rows: dict[str, str],
+                    parts: tuple[str, ...], missing: list[str]) -> None:
+    """Append :data:`CLOSED_LOOP_COLUMNS` to a Table I block over the suites ``parts`` (pooled), in place.
+
+    Runs that are not driven get "–"; driven ones whose scores are not up to date are appended to
+    ``missing``. The CSV records gain the closed-loop keys, the success's 95 % Wilson interval
+    (``cl_succ_rate_lo``/``_hi``) and the driven scenes (``cl_scenes``).
+    """
+    block.header += [h for h, _, _ in CLOSED_LOOP_COLUMNS.values()]
+    for label, cells, rec in zip(rows, block.rows, block.records):
+        folder = _folder(runs, rows[label])
+        m = None
+        if folder in closed.driven:
+            m, miss = closed.metrics(folder, parts)
+            missing += [x for x in miss if x not in missing]
+        for key, (_, csv_key, fmt) in CLOSED_LOOP_COLUMNS.items():
+            v = None if m is None else m.get(key)
+            cells.append("–" if v is None else fmt(v))
+            rec[csv_key] = v
+        ci = None if m is None else m.get("succ_rate_ci")
+        rec["cl_succ_rate_lo"], rec["cl_succ_rate_hi"] = (None, None) if ci is None else ci
+        rec["cl_scenes"] = None if m is None else m.get("scenes")
+
+
+def closed_loop_note(spec: BenchmarkSpec, sets: dict[str, EvalSet]) -> str:
+    """Table I's note on its closed-loop (CL) columns."""
+    counts = ", ".join(f"{d} {len(driven_scenes(spec, sets[d]))}" for d in SUITE_DIFFICULTIES)
+    return ("CL: closed loop, the planner driving the simulated car (speed profile, MPC tracking, "
+            f"{'replanning' if spec.closed_loop.replan else 'no replanning'}; see Closed loop in results.md) on "
+            f"the first scenes of each fixed suite ({counts}; overall: pooled), planning time excluded from "
+            "the simulated clock; time to park: median over the drives that parked. \"–\": not driven (or no "
+            "drive parked); the DLP scenes are not driven.")
+
+
 def scenes_text(n: int) -> str:
     return f"{n} scene" + ("" if n == 1 else "s")
 
@@ -180,16 +223,22 @@ def _set_title(name: str, sets: dict[str, EvalSet]) -> str:
     return f"{name} ({scenes_text(len(sets[name].scenes))})"
 
 
-def build_metric_table(tid: str, spec: BenchmarkSpec, runs: dict[str, Run], store: MetricStore) -> Table:
-    """Table I, III, IV or V."""
+def build_metric_table(tid: str, spec: BenchmarkSpec, runs: dict[str, Run], store: MetricStore,
+                       closed: ClosedLoopStore | None = None) -> Table:
+    """Table I, III, IV or V; Table I with closed-loop columns when ``closed`` is given."""
     rows = spec.tables[tid].rows
     t = Table(id=tid, title=TITLES[tid], notes=_shared_notes(rows, runs))
     if tid == "I":
         for s in [OVERALL, *SUITE_DIFFICULTIES] + ([DLP] if DLP in store.sets else []):
-            t.blocks.append(metric_block(store, runs, rows, [(s, k) for k in TABLE_I_METRICS],
-                                         _set_title(s, store.sets), t.missing))
+            block = metric_block(store, runs, rows, [(s, k) for k in TABLE_I_METRICS], _set_title(s, store.sets),
+                                 t.missing)
+            if closed is not None and s != DLP:
+                add_closed_loop(block, closed, runs, rows, SUITE_DIFFICULTIES if s == OVERALL else (s,), t.missing)
+            t.blocks.append(block)
         if DLP not in store.sets:
             t.notes.append("DLP scenes absent: no DLP block.")
+        if closed is not None:
+            t.notes.append(closed_loop_note(spec, store.sets))
     elif tid in ("III", "IV"):
         keys = TABLE_III_METRICS if tid == "III" else TABLE_IV_METRICS
         t.blocks.append(metric_block(store, runs, rows, [(OVERALL, k) for k in keys], _set_title(OVERALL, store.sets),
@@ -238,8 +287,9 @@ def build_timing_table(spec: BenchmarkSpec, runs: dict[str, Run], record: dict |
 
 
 def build_tables(spec: BenchmarkSpec, runs: dict[str, Run], layout: Layout, sets: dict[str, EvalSet],
-                 tables: list[str], timing: dict | None, timing_pending: list[str]) -> dict[str, Table]:
-    """The requested tables, in order."""
+                 tables: list[str], timing: dict | None, timing_pending: list[str],
+                 closed: ClosedLoopStore | None = None) -> dict[str, Table]:
+    """The requested tables, in order; Table I with closed-loop columns when ``closed`` is given."""
     store = MetricStore(spec, layout, sets)
     return {tid: (build_timing_table(spec, runs, timing, timing_pending) if tid == "II"
-                  else build_metric_table(tid, spec, runs, store)) for tid in tables}
+                  else build_metric_table(tid, spec, runs, store, closed)) for tid in tables}

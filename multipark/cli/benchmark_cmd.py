@@ -22,7 +22,8 @@ def add_parser(sub) -> None:
     p = sub.add_parser("benchmark", help="the paper's Tables I-V: train, plan and score every method (resumable)",
                        description="Train every run of a benchmark spec with the same budget (runs with identical "
                                    "effective configs once), plan the fixed test suites and the DLP scenes with each, "
-                                   "score them, time the AR models, and write OUT/tables/table_N.{md,csv}, "
+                                   "score them, drive the spec's closed_loop runs in closed loop (Table I's CL "
+                                   "columns), time the AR models, and write OUT/tables/table_N.{md,csv}, "
                                    "OUT/figures/methods.png and OUT/results.md. Resumable: training continues from "
                                    "the last checkpoint, and plans and scores that are up to date are kept.")
     p.add_argument("--config", default="benchmark_cpu",
@@ -39,6 +40,9 @@ def add_parser(sub) -> None:
                    help="torch threads for training and planning (default: each config's for training, 1 for "
                         "planning; Table II always times with one thread)")
     p.add_argument("--docs", help="also write results.md to this path, e.g. docs/results.md (the figure beside it)")
+    p.add_argument("--no-closed-loop", action="store_true",
+                   help="drive nothing in closed loop for this call: Table I and results.md as without the spec's "
+                        "closed_loop section (drive files already written are kept)")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
     p.set_defaults(run=run)
 
@@ -55,6 +59,8 @@ def command_line(args) -> str:
         argv += ["--threads", str(args.threads)]
     if args.docs:
         argv += ["--docs", args.docs]
+    if args.no_closed_loop:
+        argv += ["--no-closed-loop"]
     return shlex.join(argv)
 
 
@@ -70,7 +76,8 @@ def run(args) -> int:
         check_writable(args.docs)
     options = Options(out=Path(args.out), command=command_line(args), tables=args.tables, runs=args.runs,
                       train=not args.no_train, evaluate=not args.train_only, threads=args.threads,
-                      docs=Path(args.docs) if args.docs else None, progress=not args.no_progress)
+                      docs=Path(args.docs) if args.docs else None, progress=not args.no_progress,
+                      closed_loop=not args.no_closed_loop)
     tables = run_benchmark(spec, options)
     for t in tables.values():
         state = "complete" if t.complete else f"pending ({len(t.missing)} missing: {', '.join(t.missing[:4])}" + (
