@@ -13,6 +13,7 @@ from multipark.cli import (
     drive_cmd,
     evaluate_cmd,
     expert_cmd,
+    export_cmd,
     plan_cmd,
     render_cmd,
     scenes_cmd,
@@ -24,7 +25,7 @@ from multipark.cli.args import OneLineParser
 from multipark.io.errors import InputError
 
 VERBS = (scenes_cmd, show_cmd, expert_cmd, dataset_cmd, suites_cmd, train_cmd, plan_cmd, evaluate_cmd, benchmark_cmd,
-         demo_cmd, render_cmd, camera_data_cmd, drive_cmd)
+         demo_cmd, render_cmd, camera_data_cmd, drive_cmd, export_cmd)
 
 
 def build_parser() -> OneLineParser:
