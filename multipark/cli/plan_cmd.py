@@ -65,6 +65,10 @@ def add_learned_options(p) -> None:
     p.add_argument("--camera-seed", type=int, default=0,
                    help="camera-mode checkpoints: seed of the rendered images' look (default: 0)")
     p.add_argument("--threads", type=positive_int, default=1, help="torch threads (default: 1)")
+    p.add_argument("--runtime", choices=("torch", "onnx"), default="torch",
+                   help="what runs the network: 'torch', or 'onnx': its ONNX export on ONNX Runtime with --threads "
+                        "intra-op threads (exported on first use into a cache folder; --checkpoint may also be a "
+                        "folder written by multipark export; needs pip install multipark[onnx]) (default: torch)")
 
 
 def learned_planner_from_args(args, scenes: list, scenes_file: str) -> tuple[object, dict]:
@@ -84,11 +88,12 @@ def learned_planner_from_args(args, scenes: list, scenes_file: str) -> tuple[obj
     ckpt = args.checkpoint or DEFAULT_CHECKPOINT
     beam = BeamConfig(width=args.beam_width, branch=args.beam_branch, max_segments=args.beam_segments)
     errors = load_noise_config(args.perception_errors) if args.perception_errors else None
+    runtime = getattr(args, "runtime", "torch")
     try:  # InputError: not a usable checkpoint
         planner = learned_planner(ckpt, top_k=args.top_k, selection=args.selection, decoding=args.decoding,
                                   beam_config=beam, selection_config=SelectionConfig(clear_first=args.clear_first),
                                   perception_errors=errors, perception_seed=args.perception_seed,
-                                  camera_seed=args.camera_seed)
+                                  camera_seed=args.camera_seed, runtime=runtime)
     except FileNotFoundError:
         raise InputError("no such checkpoint", file=str(ckpt)) from None
     except BeamError as e:  # beam decoding of a model without segment queries, or beam sizes out of range
@@ -100,7 +105,8 @@ def learned_planner_from_args(args, scenes: list, scenes_file: str) -> tuple[obj
         if why is not None:
             raise InputError(f"{why}; checkpoint {ckpt}", file=scenes_file, scene=s.id, field="vehicle")
     settings = {"checkpoint": str(ckpt), "top_k": args.top_k, "selection": args.selection,
-                "decoding": planner.decoding, **({"clear_first": True} if args.clear_first else {})}
+                "decoding": planner.decoding, **({"clear_first": True} if args.clear_first else {}),
+                **({"runtime": "onnx"} if runtime == "onnx" else {})}
     if errors is not None and errors.enabled:
         settings["perception_errors"] = {**errors.to_dict(), "seed": args.perception_seed}
     if hasattr(planner, "sensor"):  # camera mode: the images' rig and look

@@ -92,12 +92,30 @@ class GatherIPM(nn.Module):
 
     def forward(self, features: Tensor) -> Tensor:
         """``(B, C, F, h, w)`` camera features -> ``(B, F, H_bev, W_bev)``."""
-        b, c, f, h, w = features.shape
-        x = features.permute(0, 2, 1, 3, 4).reshape(b * f, c * h * w)
-        y = x[:, self.idx[0]] * self.w[0]
+        x = features.permute(0, 2, 1, 3, 4).flatten(2)  # (B, F, C·h·w), no batch size in the graph's shapes
+        y = x[..., self.idx[0]] * self.w[0]
         for slot in range(1, self.idx.shape[0]):
-            y = y + x[:, self.idx[slot]] * self.w[slot]
-        return y.reshape(b, f, self.bev_shape[0], self.bev_shape[1])
+            y = y + x[..., self.idx[slot]] * self.w[slot]
+        return y.unflatten(2, self.bev_shape)
+
+
+class CameraGraph(nn.Module):
+    """:class:`~multipark.model.camera_encoder.CameraBEV` with :class:`GatherIPM` and reshapes that keep
+    the batch axis dynamic (the torch module unflattens by the traced batch size, a constant in a graph)."""
+
+    def __init__(self, camera: nn.Module) -> None:
+        super().__init__()
+        self.camera_names = camera.camera_names
+        self.image_shape = camera.image_shape
+        self.backbone = camera.backbone
+        self.ipm = GatherIPM(camera.ipm)
+        self.normalise = camera.normalise
+
+    def forward(self, images: Tensor) -> Tensor:
+        """``(B, C, 3, H, W)`` float images in ``[0, 1]`` -> ``(B, F, H_bev, W_bev)``."""
+        c = len(self.camera_names)
+        feats = self.backbone(self.normalise(images).flatten(0, 1))  # (B * C, F, h, w)
+        return self.ipm(feats.reshape((-1, c) + tuple(feats.shape[1:])))
 
 
 def _attend(q: Tensor, k: Tensor, v: Tensor) -> Tensor:
@@ -107,15 +125,13 @@ def _attend(q: Tensor, k: Tensor, v: Tensor) -> Tensor:
 
 
 def _heads(x: Tensor, n_heads: int) -> Tensor:
-    """``(N, L, D)`` -> ``(N, H, L, D / H)``."""
-    n, length, d = x.shape
-    return x.reshape(n, length, n_heads, d // n_heads).transpose(1, 2)
+    """``(N, L, D)`` -> ``(N, H, L, D / H)`` (by the static ``D`` only: no traced batch size in the graph)."""
+    return x.unflatten(-1, (n_heads, x.shape[-1] // n_heads)).transpose(1, 2)
 
 
 def _self_attention(attn: Attention, x: Tensor) -> Tensor:
-    n, length, d = x.shape
     y = _attend(_heads(attn.q(x), attn.n_heads), _heads(attn.k(x), attn.n_heads), _heads(attn.v(x), attn.n_heads))
-    return attn.out(y.transpose(1, 2).reshape(n, length, d))
+    return attn.out(y.transpose(1, 2).flatten(2))
 
 
 class EncoderGraph(nn.Module):
@@ -135,7 +151,7 @@ class EncoderGraph(nn.Module):
         encoder = model.encoder
         encoder.bev_encoder.bf16 = False  # float32 graph (module docstring)
         if self.camera_mode:
-            encoder.camera.ipm = GatherIPM(encoder.camera.ipm)
+            encoder.camera = CameraGraph(encoder.camera)
         self.encoder = encoder
         self.layers = model.decoder.layers if cross_kv else None
 
@@ -181,7 +197,7 @@ class DecoderStepGraph(nn.Module):
         h = (layer.norm2(x) + query_pos.unsqueeze(2)).reshape(b, s * q, d)
         attn = layer.cross_attn
         y = _attend(_heads(attn.q(h), attn.n_heads), k, v)
-        x = x + attn.out(y.transpose(1, 2).reshape(b, s * q, d)).reshape(b, s, q, d)
+        x = x + attn.out(y.transpose(1, 2).flatten(2)).reshape(b, s, q, d)
         return x + layer.ffn(layer.norm3(x))
 
     def forward(self, starts: Tensor, target_pose: Tensor, cross_k: Tensor, cross_v: Tensor) -> tuple[Tensor, ...]:
@@ -256,5 +272,4 @@ def _mha(attn: nn.MultiheadAttention, q: Tensor, k: Tensor, v: Tensor, mask: Ten
     if mask is not None:
         scores = scores + mask
     y = torch.softmax(scores, dim=-1).matmul(vh)
-    n, length = q.shape[0], q.shape[1]
-    return attn.out_proj(y.transpose(1, 2).reshape(n, length, d))
+    return attn.out_proj(y.transpose(1, 2).flatten(2))

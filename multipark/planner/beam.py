@@ -67,10 +67,11 @@ class BeamError(ValueError):
 
 
 def supports_beam(model: torch.nn.Module) -> bool:
-    """Whether ``model`` decodes segment queries from given starts (MultiPark, GoalStatus, the ablations)."""
+    """Whether ``model`` decodes segment queries from given starts (MultiPark, GoalStatus, the ablations,
+    and their ONNX Runtime back end, :class:`~multipark.export.ort_model.OrtMultiPark`)."""
     from multipark.model.multipark_model import MultiPark
 
-    return isinstance(model, MultiPark)
+    return isinstance(model, MultiPark) or bool(getattr(model, "segment_queries", False))
 
 
 @dataclass

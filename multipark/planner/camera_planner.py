@@ -34,11 +34,10 @@ from multipark.bev.raster import fill_polygons
 from multipark.data.features import bev_config_of
 from multipark.geometry.se2 import relative
 from multipark.io.errors import InputError
-from multipark.model.load import load_model
 from multipark.plan import Candidate, Plan
 from multipark.planner.beam import BeamConfig, BeamDecoder, supports_beam
 from multipark.planner.camera_sensor import CameraSensor
-from multipark.planner.learned import DEFAULT_CHECKPOINT, _to_world, check_planner_options
+from multipark.planner.learned import DEFAULT_CHECKPOINT, _to_world, check_planner_options, load_runtime_model
 from multipark.planner.observation import CameraObservation
 from multipark.planner.selection import CandidateSelector, SelectionConfig
 from multipark.planner.start_check import vehicle_mismatch
@@ -51,7 +50,8 @@ class CameraPlanner:
     """A camera-mode checkpoint behind a planner that reads observations only (module docstring).
 
     Args: as :class:`~multipark.planner.learned.LearnedPlanner`, plus ``occ_threshold``, the
-    probability from which a cell of the network's OCC map counts as occupied.
+    probability from which a cell of the network's OCC map counts as occupied, and ``runtime``
+    (``"torch"`` or ``"onnx"``, as there).
 
     Raises:
         InputError: the checkpoint is not a camera-mode network.
@@ -59,14 +59,16 @@ class CameraPlanner:
 
     def __init__(self, checkpoint: str | Path | None = None, top_k: int = 4, device: str = "cpu",
                  selection: str = "safety", selection_config: SelectionConfig = SelectionConfig(),
-                 decoding: str = "auto", beam_config: BeamConfig = BeamConfig(), occ_threshold: float = OCC_THRESHOLD):
+                 decoding: str = "auto", beam_config: BeamConfig = BeamConfig(), occ_threshold: float = OCC_THRESHOLD,
+                 runtime: str = "torch"):
         check_planner_options(top_k, selection, decoding)
         path = Path(checkpoint) if checkpoint is not None else DEFAULT_CHECKPOINT
-        loaded = load_model(path, device=device)
+        loaded = load_runtime_model(path, device, runtime)
         if loaded.config.input_mode != "camera":
             raise InputError("not a camera-mode checkpoint (model.input_mode is "
                              f"{loaded.config.input_mode!r}); plan it with the raster planner", file=str(path))
         self.model, self.model_config, self.vehicle = loaded.model, loaded.config, loaded.vehicle
+        self.runtime = runtime
         self.name = f"{loaded.config.method}-camera"
         self.checkpoint = path
         self.top_k, self.device = top_k, torch.device(device)

@@ -58,14 +58,25 @@ def checkpoint_input_mode(path: str | Path) -> str:
     return str(config["model"].get("input_mode", "raster"))
 
 
+def _input_mode(path: Path) -> str:
+    """:func:`checkpoint_input_mode`, also of an ONNX export folder (its manifest's model config)."""
+    if path.is_dir() and (path / "manifest.json").is_file():
+        from multipark.export.ort_model import read_manifest
+
+        return str(read_manifest(path).get("model", {}).get("input_mode", "raster"))
+    return checkpoint_input_mode(path)
+
+
 def learned_planner(checkpoint: str | Path | None = None, *, top_k: int = 4, selection: str = "safety",
                     decoding: str = "auto", beam_config: BeamConfig = BeamConfig(),
                     selection_config: SelectionConfig = SelectionConfig(), perception_errors: NoiseConfig | None = None,
-                    perception_seed: int = 0, camera_seed: int = 0, device: str = "cpu"):
+                    perception_seed: int = 0, camera_seed: int = 0, device: str = "cpu", runtime: str = "torch"):
     """A :class:`LearnedPlanner` for a raster checkpoint, a :class:`~multipark.planner.camera_planner.CameraPipeline`
     (a camera sensor seeded by ``camera_seed`` in front of a camera planner) for a camera-mode one.
 
     ``checkpoint`` is a path or a shipped name (:func:`resolve_checkpoint`: ``default``, ``camera``).
+    ``runtime`` is ``"torch"`` or ``"onnx"`` (the checkpoint's ONNX export on ONNX Runtime, exported
+    on first use: :class:`LearnedPlanner`); with ``"onnx"``, ``checkpoint`` may also be an export folder.
 
     Raises:
         FileNotFoundError: no such checkpoint file.
@@ -74,8 +85,8 @@ def learned_planner(checkpoint: str | Path | None = None, *, top_k: int = 4, sel
     """
     path = resolve_checkpoint(checkpoint)
     opts = dict(top_k=top_k, selection=selection, decoding=decoding, beam_config=beam_config,
-                selection_config=selection_config, device=device)
-    if checkpoint_input_mode(path) == "camera":
+                selection_config=selection_config, device=device, runtime=runtime)
+    if _input_mode(path) == "camera":
         from multipark.planner.camera_planner import CameraPipeline, CameraPlanner
         from multipark.planner.camera_sensor import CameraSensor
 

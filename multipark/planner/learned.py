@@ -27,6 +27,7 @@ from multipark.training.perception_noise import NoiseConfig, PerceptionNoise
 
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent.parent / "assets" / "multipark_default.pt"
 DECODINGS = ("auto", "beam", "rollout")
+RUNTIMES = ("torch", "onnx")  # what runs the network: torch, or its ONNX export on ONNX Runtime
 MAX_TOP_K = 64  # first-segment branches per gear: more than any model has queries
 
 
@@ -38,6 +39,17 @@ def check_planner_options(top_k: int, selection: str, decoding: str) -> None:
         raise ValueError(f"selection must be one of {SELECTIONS}, got {selection!r}")
     if decoding not in DECODINGS:
         raise ValueError(f"decoding must be one of {DECODINGS}, got {decoding!r}")
+
+
+def load_runtime_model(path: Path, device: str, runtime: str = "torch"):
+    """The network of a checkpoint for ``runtime`` (``"torch"`` or ``"onnx"``; see :class:`LearnedPlanner`)."""
+    if runtime not in RUNTIMES:
+        raise ValueError(f"runtime must be one of {RUNTIMES}, got {runtime!r}")
+    if runtime == "onnx":
+        from multipark.export.ort_model import load_onnx_for
+
+        return load_onnx_for(path, threads=torch.get_num_threads())
+    return load_model(path, device=device)
 
 
 def _to_world(start: np.ndarray, cand: Candidate) -> Candidate:
@@ -81,6 +93,10 @@ class LearnedPlanner:
         selection_config: thresholds of the safety ranking.
         decoding: ``"auto"``, ``"beam"`` or ``"rollout"``.
         beam_config: the beam's sizes (its ``first_branch`` is replaced by ``top_k``).
+        runtime: ``"torch"`` (default) runs the checkpoint's network in torch; ``"onnx"`` runs its
+            ONNX export on ONNX Runtime (:mod:`multipark.export.ort_model`; exported on first use
+            into a cache folder, or ``checkpoint`` may name an export folder), with as many
+            intra-op threads as torch has (``torch.get_num_threads()``).
         perception_errors: test-time perception errors on the rasters (dropped and shifted
             obstacles, jittered slots, missing markings: :class:`~multipark.training.perception_noise.NoiseConfig`,
             e.g. ``multipark/configs/perception_errors.yaml``), drawn per scene from
@@ -95,14 +111,15 @@ class LearnedPlanner:
     def __init__(self, checkpoint: str | Path | None = None, top_k: int = 4, device: str = "cpu",
                  selection: str = "safety", selection_config: SelectionConfig = SelectionConfig(),
                  decoding: str = "auto", beam_config: BeamConfig = BeamConfig(),
-                 perception_errors: NoiseConfig | None = None, perception_seed: int = 0):
+                 perception_errors: NoiseConfig | None = None, perception_seed: int = 0, runtime: str = "torch"):
         check_planner_options(top_k, selection, decoding)
         path = Path(checkpoint) if checkpoint is not None else DEFAULT_CHECKPOINT
-        loaded = load_model(path, device=device)
+        loaded = load_runtime_model(path, device, runtime)
         if loaded.config.input_mode == "camera":
             raise InputError("a camera-mode checkpoint plans from images (multipark.planner.camera_planner), "
                              "not from rasters", file=str(path))
         self.model = loaded.model
+        self.runtime = runtime
         self.model_config = loaded.config
         self.vehicle = loaded.vehicle  # the car the network was trained for; other cars are refused
         self.name = loaded.config.method
