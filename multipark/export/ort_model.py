@@ -174,6 +174,7 @@ class OrtMultiPark(OrtModel):
     """
 
     segment_queries = True  # decodes segment queries from given starts: beam decoding applies
+    decode_live_only = True  # the beam decodes only its live chains (BeamDecoder.decode)
 
     def step(self, scene: dict, starts: np.ndarray, index: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """One decoder step for ``(B', S, 3)`` starts of the scenes ``index`` (all when ``None``): numpy outputs."""

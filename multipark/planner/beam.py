@@ -27,7 +27,8 @@ rollout integrates it (one RK2 step per piece); the paths themselves are integra
 (at most 0.25 m steps, joints exact), as :func:`multipark.model.paths.rollout_paths` does.
 
 All scenes of a batch are decoded together: each step runs the decoder once on the ``(B, W)``
-chain ends.
+chain ends (a model with ``decode_live_only`` set, the ONNX Runtime back end, on the chains
+still alive only: decoding contexts are independent, so their outputs are the same).
 """
 
 from __future__ import annotations
@@ -165,14 +166,20 @@ class BeamDecoder:
                 for q in np.argsort(-logp[i, row, :pad], kind="stable")[: cfg.first_branch]:
                     first.append(self._extend(_Chain(), gear, ds[i, row, q], kappa[i, row, q], logp[i, row, q]))
             beams.append(self._prune(self._check(first, selectors[i]), selectors[i]))
+        live_only = bool(getattr(self.model, "decode_live_only", False))  # decode the live chains only
         for _ in range(1, cfg.max_segments or mcfg.n_segments):
             if not any(c.alive for beam in beams for c in beam):
                 break
-            w = max(len(beam) for beam in beams)
+            # the decoder's context of chain k of scene i: k, or with live_only its rank among the live chains
+            cols = [list(range(len(beam))) for beam in beams]
+            if live_only:
+                cols = [list(np.cumsum([c.alive for c in beam]) - 1) for beam in beams]
+            w = max(max(col, default=0) + 1 for col in cols)
             starts = np.zeros((b, w, 3))
             for i, beam in enumerate(beams):
                 for k, c in enumerate(beam):
-                    starts[i, k] = c.start
+                    if c.alive or not live_only:
+                        starts[i, cols[i][k]] = c.start
             d = self.model.decode(scene, torch.as_tensor(starts, dtype=bev.dtype, device=bev.device))
             logp = F.log_softmax(d["score_logits"].double(), dim=-1).cpu().numpy()  # (B, W, 2, N_q)
             valid = d["valid_logits"].double().cpu().numpy()
@@ -186,14 +193,15 @@ class BeamDecoder:
                         continue
                     gear = -c.gear
                     row = 0 if gear > 0 else 1
-                    lp, vl = logp[i, k, row], valid[i, k, row]
+                    col = cols[i][k]
+                    lp, vl = logp[i, col, row], valid[i, col, row]
                     best = int(np.argmax(lp))
                     # the rollout stops on an invalid best query with log(1 - validity), else on padding
                     stop = -float(np.logaddexp(0.0, vl[best])) if best != pad and vl[best] < 0.0 else float(lp[pad])
                     grown.append(_Chain(c.segments, c.logp + stop, c.safe, False, c.start,
                                         selectors[i].miss(c.end, targets[i])))
                     order = [q for q in np.argsort(-lp[:pad], kind="stable") if vl[q] >= 0.0][: cfg.branch]
-                    new += [self._extend(c, gear, ds[i, k, row, q], kappa[i, k, row, q], lp[q]) for q in order]
+                    new += [self._extend(c, gear, ds[i, col, row, q], kappa[i, col, row, q], lp[q]) for q in order]
                     grown += new[len(new) - len(order):]
                 self._check(new, selectors[i])  # the chains in `grown` are tested in place
                 beams[i] = self._prune(grown, selectors[i])
