@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import json
+import pickle
 import sys
 
 import numpy as np
@@ -151,6 +152,13 @@ def test_learned_planner_exports_on_first_use_into_the_cache(tmp_path, monkeypat
     planner = learned_planner(DEFAULT_CHECKPOINT, runtime="onnx", decoding="rollout")
     assert planner.runtime == "onnx" and (folder / "manifest.json").stat().st_mtime_ns == stamp  # reused
     assert planner.plan(simple_scene()).ok
+
+
+def test_an_onnx_planner_pickles_for_worker_processes(raster_export):
+    planner = LearnedPlanner(raster_export, runtime="onnx", decoding="rollout", top_k=1)
+    copy_ = pickle.loads(pickle.dumps(planner))
+    a, b = planner.plan(simple_scene()), copy_.plan(simple_scene())
+    assert a.ok and np.array_equal(a.path.segments[-1].poses, b.path.segments[-1].poses)
 
 
 def test_plan_verb_with_the_onnx_runtime_writes_the_same_plan_file(raster_export, tmp_path, capsys):

@@ -70,8 +70,18 @@ class OrtGraphs:
     """One ONNX Runtime session per graph of an export folder."""
 
     def __init__(self, folder: str | Path, threads: int = 1) -> None:
+        self._open(folder, threads)
+
+    def __getstate__(self) -> dict:  # sessions do not pickle: worker processes reopen the folder
+        return {"folder": str(self.folder), "threads": self.threads}
+
+    def __setstate__(self, state: dict) -> None:
+        self._open(state["folder"], state["threads"])
+
+    def _open(self, folder: str | Path, threads: int) -> None:
         ort = _ort()
         self.folder = Path(folder)
+        self.threads = threads
         self.manifest = read_manifest(folder)
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = threads
