@@ -3,14 +3,16 @@
 For each planner row and each runtime the same scenes are planned one at a time (``plan(scene)``,
 batch 1), after ``--warmup`` scenes; per scene the whole plan is timed (rasterising, the network,
 decoding, conversion and selection) and the network alone (the time spent in the network's calls
-during that plan: torch ``encode`` / ``decode`` / ``token_logits``; ONNX Runtime session runs).
+during that plan: torch ``encode`` / ``decode`` / ``token_logits`` / ``stream_logits``; ONNX Runtime
+session runs).
 Rows:
 
 - MultiPark rollout, ``top_k 1``: the paper's two chains (forward-first, backward-first), argmax;
 - MultiPark rollout, ``top_k 4``: eight chains (the rollout with the planner's default branching);
 - MultiPark default: beam decoding (width 16, branch 4, up to 12 segments), safety selection;
 - ParkingE2E: greedy token-by-token decoding, with ``--parkinge2e PATH`` (no checkpoint is shipped;
-  the row is skipped with a note without one).
+  the row is skipped with a note without one); likewise TransParking (``--transparking``) and OnlyReg
+  (``--onlyreg``), the other models of the benchmark's Table II, rows only when given.
 
 Torch runs the shipped checkpoint as the planner runs it (its encoder under bfloat16 autocast where
 the checkpoint says so); ONNX Runtime runs the float32 export (``multipark export``), one intra-op
@@ -61,7 +63,7 @@ class _NetworkClock:
         if hasattr(model, "graphs"):  # ONNX Runtime: every session run
             self._wrap(model.graphs, "run")
         else:
-            for name in ("encode", "decode", "token_logits"):
+            for name in ("encode", "decode", "token_logits", "stream_logits"):
                 if hasattr(model, name):
                     self._wrap(model, name)
 
@@ -122,6 +124,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scenes", type=Path, default=SUITE, help=f"scene file (default: {SUITE})")
     ap.add_argument("--checkpoint", default=None, help="MultiPark checkpoint (default: the shipped one)")
     ap.add_argument("--parkinge2e", default=None, help="ParkingE2E checkpoint (no row without one)")
+    ap.add_argument("--transparking", default=None, help="TransParking checkpoint (optional row)")
+    ap.add_argument("--onlyreg", default=None, help="OnlyReg checkpoint (optional row)")
     ap.add_argument("--out", type=Path, default=None, help="Markdown file to write (e.g. docs/benchmarks/latency.md)")
     args = ap.parse_args(argv)
 
@@ -138,11 +142,16 @@ def main(argv: list[str] | None = None) -> int:
             ("MultiPark rollout, top_k 4 (8 chains)", ckpt, "rollout", 4),
             ("MultiPark default (beam 16 x 4, 12 segments)", ckpt, "beam", 4)]
     notes = []
-    if args.parkinge2e and Path(args.parkinge2e).is_file():
-        rows.append(("ParkingE2E (greedy tokens)", args.parkinge2e, "rollout", 1))
-    else:
-        notes.append("ParkingE2E: skipped, no checkpoint given (`--parkinge2e PATH`; none is shipped)"
-                     if not args.parkinge2e else f"ParkingE2E: skipped, no such checkpoint {args.parkinge2e}")
+    for name, label, path, required in (("parkinge2e", "ParkingE2E (greedy tokens)", args.parkinge2e, True),
+                                        ("transparking", "TransParking (greedy lockstep streams)", args.transparking,
+                                         False),
+                                        ("onlyreg", "OnlyReg (one regressed path)", args.onlyreg, False)):
+        if path and Path(path).is_file():
+            rows.append((label, path, "rollout", 1))
+        elif path:
+            notes.append(f"{label.split(' ')[0]}: skipped, no such checkpoint {path}")
+        elif required:
+            notes.append(f"{label.split(' ')[0]}: skipped, no checkpoint given (`--{name} PATH`; none is shipped)")
     results = {}
     bf16 = any(getattr(_planner(path, "torch", "rollout", 1).model_config, "encoder_bf16", False)
                for _, path, *_ in rows)
@@ -175,8 +184,8 @@ def main(argv: list[str] | None = None) -> int:
         "Batch 1, one thread, median / p95 milliseconds per scene, after "
         f"{args.warmup} warm-up scenes per planner. *Plan*: the whole `plan(scene)` (rasterising, network, "
         "decoding, selection); *network*: the time inside the network's calls during the plan (torch "
-        "`encode` / `decode` / `token_logits`; ONNX Runtime session runs). Torch runs the checkpoint as the "
-        "planner does (its encoder under bfloat16 autocast where the checkpoint says so); ONNX Runtime runs "
+        "`encode` / `decode` / `token_logits` / `stream_logits`; ONNX Runtime session runs). Torch runs the "
+        "checkpoint as the planner does (its encoder under bfloat16 autocast where the checkpoint says so); ONNX Runtime runs "
         "its float32 export. *Same path as torch float32*: scenes where ONNX Runtime selects a path with the same "
         "gears and final pose (within 1 mm / 1 mrad) as torch with the bfloat16 autocast off (the network the "
         "export holds; timed too, not shown); *same choice as torch*: the same against torch as shipped, "

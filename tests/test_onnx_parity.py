@@ -220,23 +220,40 @@ def test_camera_mode_matches_torch(camera_ckpt, tmp_path):
             _same_candidates(pa.candidates, pb.candidates)
 
 
-def test_parkinge2e_greedy_decoding_matches_torch(tmp_path):
-    ckpt = _save(tmp_path / "e2e.pt", tiny_config(kind="parkinge2e", path_points=6, coord_bins=32))
-    manifest = export_onnx(ckpt, tmp_path / "e2e")
-    assert set(manifest["graphs"]) == {"encoder", "token_step"}
-    ref, ort = load_model(ckpt).model, load_ort_model(tmp_path / "e2e").model
+@pytest.mark.parametrize("kind, step", [("parkinge2e", "token_step"), ("transparking", "stream_step"),
+                                        ("onlyreg", "decoder_step")])
+def test_the_timed_baselines_match_torch(tmp_path, kind, step):
+    extra = dict(n_lon=1, n_lat=1) if kind == "onlyreg" else dict(path_points=6, coord_bins=32)
+    cfg = tiny_config(kind=kind, **extra)
+    torch.manual_seed(0)
+    model = build_model(cfg)
+    for head in ("head", "head_x", "head_y"):  # sharper logits than an untrained head gives: real paths
+        if hasattr(model, head):
+            getattr(model, head).weight.data.mul_(30.0)
+    ckpt = tmp_path / f"{kind}.pt"
+    torch.save({"model": model.state_dict(), "config": TrainConfig(model=cfg).to_dict()}, ckpt)
+    manifest = export_onnx(ckpt, tmp_path / kind)
+    assert set(manifest["graphs"]) == {"encoder", step}
+    ref, ort = load_model(ckpt).model, load_ort_model(tmp_path / kind).model
     gen = torch.Generator().manual_seed(2)
     bev = (torch.rand(2, 3, 32, 32, generator=gen) > 0.8).float()
     target = torch.tensor([[4.0, -2.0, 1.5], [3.0, 2.0, -1.4]])
     a, b = ref.generate(bev, target), ort.generate(bev, target)
     assert torch.equal(a["gear"], b["gear"]) and (a["log_score"] - b["log_score"]).abs().max() <= TOL
-    seq = torch.tensor([[ref.tokenizer.bos, 3, 7, 9]])
-    with torch.no_grad():
-        logits = ref.token_logits(ref.encode(bev[:1], target[:1]), seq)[:, -1]
-    sb = ort.encode(bev[:1], target[:1])
-    got = ort.graphs.run("token_step", {"tokens": seq.numpy(), "memory": sb["memory"].numpy(),
-                                        "memory_pos": sb["memory_pos"].numpy()})["logits"]
-    assert np.abs(logits.numpy() - got).max() <= TOL
+    for k in ("ds", "kappa", "score"):
+        assert (a[k] - b[k]).abs().max() <= TOL, k
+    assert int(a["num_segments"].sum()) > 0
+    pa = LearnedPlanner(ckpt, top_k=1, decoding="rollout").plan(simple_scene())  # the planner, either runtime
+    pb = LearnedPlanner(tmp_path / kind, top_k=1, decoding="rollout", runtime="onnx").plan(simple_scene())
+    assert pa.ok == pb.ok and (not pa.ok or pa.path.segments[-1].poses.shape == pb.path.segments[-1].poses.shape)
+    if kind == "parkinge2e":
+        seq = torch.tensor([[ref.tokenizer.bos, 3, 7, 9]])
+        with torch.no_grad():
+            logits = ref.token_logits(ref.encode(bev[:1], target[:1]), seq)[:, -1]
+        sb = ort.encode(bev[:1], target[:1])
+        got = ort.graphs.run("token_step", {"tokens": seq.numpy(), "memory": sb["memory"].numpy(),
+                                            "memory_pos": sb["memory_pos"].numpy()})["logits"]
+        assert np.abs(logits.numpy() - got).max() <= TOL
 
 
 # ---------------------------------------------------------------- the export verb's errors

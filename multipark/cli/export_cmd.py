@@ -11,7 +11,7 @@ def add_parser(sub) -> None:
                                    "(rasters, target pose and, in camera mode, images -> scene tokens, OCC/PSD "
                                    "logits and the decoder's cached cross-attention keys/values) and "
                                    "decoder_step.onnx (one segment step for a batch of chains; ParkingE2E: "
-                                   "token_step.onnx), with manifest.json (input/output names and shapes, model "
+                                   "token_step.onnx, TransParking: stream_step.onnx), with manifest.json (input/output names and shapes, model "
                                    "config, vehicle, rig, opset, versions). Plan with it: multipark plan "
                                    "--runtime onnx --checkpoint DIR. Needs: pip install multipark[onnx].")
     p.add_argument("--checkpoint", help="checkpoint or exported weights; 'default' / 'camera': the shipped "

@@ -9,7 +9,9 @@ Each wrapper computes what the network computes, split where inference wants it 
   for ``(B, S)`` chain starts against the cached keys and values, with each query's chunk
   integrated to waypoints (RK2, in the gear of its row) and its log-softmax score.
 - :class:`TokenStepGraph` (ParkingE2E): next-token logits of a token prefix against the scene
-  tokens (the whole decoder on the prefix, as the baseline's greedy decoding does).
+  tokens (the whole decoder on the prefix, as the baseline's greedy decoding does);
+  :class:`StreamStepGraph` (TransParking): the same for its two lockstep streams.
+- OnlyReg runs :class:`DecoderStepGraph` with its fixed scores (0, padding ``NEVER``) as a constant.
 
 Operators replaced for ONNX / ONNX Runtime (the torch modules themselves are not touched):
 
@@ -211,8 +213,15 @@ class DecoderStepGraph(nn.Module):
             x = self._layer(layer, x, query_pos, cross_k[:, i], cross_v[:, i])
         x = dec.norm(x).reshape(b, s, N_GEARS, nq, cfg.d_model)
         ds, kappa = dec.chunk_head(x)
-        score = dec.score_head(x)
         valid = dec.valid_head(x)
+        if self.config.kind == "onlyreg":  # FixedScores: logit 0 for every query, NEVER for padding
+            from multipark.model.baselines.only_reg import NEVER
+
+            fixed = torch.zeros(nq)
+            fixed[cfg.pad_index] = NEVER
+            score = torch.zeros_like(valid) + fixed
+        else:
+            score = dec.score_head(x)
         logp = torch.log_softmax(score, dim=-1)
         gear = torch.tensor([1.0, -1.0]).reshape(1, 1, N_GEARS, 1)
         return logp, score, valid, ds, kappa, _integrate(starts, ds, kappa, gear)
@@ -249,15 +258,39 @@ class TokenStepGraph(nn.Module):
         x = m.token_embed(tokens) + m.pos_embed(torch.arange(t))
         i = torch.arange(t)
         causal = torch.where(i[None, :] > i[:, None], torch.tensor(float("-inf")), torch.tensor(0.0))
-        mem = memory + memory_pos
-        for layer in m.decoder.layers:
-            h = layer.norm1(x)
-            x = x + _mha(layer.self_attn, h, h, h, causal)
-            x = x + _mha(layer.multihead_attn, layer.norm2(x), mem, mem, None)
-            x = x + layer.linear2(layer.activation(layer.linear1(layer.norm3(x))))
-        if m.decoder.norm is not None:
-            x = m.decoder.norm(x)
+        x = _transformer_decoder(m.decoder, x, memory + memory_pos, causal)
         return m.head(m.norm(x[:, -1]))
+
+
+class StreamStepGraph(nn.Module):
+    """TransParking: ``(B, T)`` prefixes of the x and y streams and the scene tokens -> ``(B, V)`` logits of
+    each stream's next token (the full decoder on both prefixes with the interactive mask, as the
+    baseline decodes). Inputs: ``x_tokens`` / ``y_tokens`` int64, ``memory`` / ``memory_pos``."""
+
+    def __init__(self, model: nn.Module) -> None:
+        super().__init__()
+        self.model = copy.deepcopy(model).float().eval()
+
+    def forward(self, x_tokens: Tensor, y_tokens: Tensor, memory: Tensor, memory_pos: Tensor) -> tuple[Tensor, Tensor]:
+        m = self.model
+        t = x_tokens.shape[1]
+        pos = m.pos_embed(torch.arange(t))
+        h = torch.cat([m.token_embed(x_tokens) + pos + m.stream_embed.weight[0],
+                       m.token_embed(y_tokens) + pos + m.stream_embed.weight[1]], dim=1)
+        step = torch.cat([torch.arange(t), torch.arange(t)])
+        mask = torch.where(step[None, :] <= step[:, None], torch.tensor(0.0), torch.tensor(float("-inf")))
+        h = m.norm(_transformer_decoder(m.decoder, h, memory + memory_pos, mask))
+        return m.head_x(h[:, t - 1]), m.head_y(h[:, -1])
+
+
+def _transformer_decoder(decoder: nn.TransformerDecoder, x: Tensor, memory: Tensor, mask: Tensor) -> Tensor:
+    """``nn.TransformerDecoder`` of pre-norm layers (``norm_first=True``), eval mode, written out."""
+    for layer in decoder.layers:
+        h = layer.norm1(x)
+        x = x + _mha(layer.self_attn, h, h, h, mask)
+        x = x + _mha(layer.multihead_attn, layer.norm2(x), memory, memory, None)
+        x = x + layer.linear2(layer.activation(layer.linear1(layer.norm3(x))))
+    return decoder.norm(x) if decoder.norm is not None else x
 
 
 def _mha(attn: nn.MultiheadAttention, q: Tensor, k: Tensor, v: Tensor, mask: Tensor | None) -> Tensor:

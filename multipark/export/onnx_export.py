@@ -5,9 +5,10 @@ Files written to ``out_dir``:
 - ``encoder.onnx``: :class:`~multipark.export.graphs.EncoderGraph` (rasters, target pose; camera
   mode: images -> scene tokens, OCC / PSD logits and, for MultiPark, every decoder layer's
   cross-attention keys and values);
-- ``decoder_step.onnx`` (MultiPark and its variants: GoalStatus, the ablations):
+- ``decoder_step.onnx`` (MultiPark and its variants: GoalStatus, the ablations, OnlyReg):
   :class:`~multipark.export.graphs.DecoderStepGraph`, one segment step for ``(B, S)`` chains;
 - ``token_step.onnx`` (ParkingE2E): :class:`~multipark.export.graphs.TokenStepGraph`;
+- ``stream_step.onnx`` (TransParking): :class:`~multipark.export.graphs.StreamStepGraph`;
 - ``manifest.json``: format version, opset, the torch / onnx versions, the checkpoint's SHA-256,
   the model config, the vehicle, the rig (camera mode), each graph's input / output names,
   shapes (symbolic names for the dynamic axes) and dtypes.
@@ -36,7 +37,7 @@ from multipark.model.load import LoadedModel, load_model
 
 FORMAT_VERSION = 1
 DEFAULT_OPSET = 17
-EXPORTABLE_KINDS = ("multipark", "parkinge2e")  # ModelConfig.kind values with graphs here
+EXPORTABLE_KINDS = ("multipark", "onlyreg", "parkinge2e", "transparking")  # ModelConfig.kind values with graphs here
 ONNX_HINT = "pip install multipark[onnx]"
 
 
@@ -73,6 +74,16 @@ def _graph_specs(loaded: LoadedModel) -> dict[str, dict]:
         enc_in.append(_spec("images", ["batch", len(cams.camera_names), 3, *cams.image_shape], "float32"))
     enc_out = [_spec("memory", ["batch", tokens, d], "float32"), _spec("memory_pos", ["batch", tokens, d], "float32"),
                _spec("occ_logits", ["batch", h, w], "float32"), _spec("psd_logits", ["batch", h, w], "float32")]
+    if cfg.kind == "transparking":
+        vocab = loaded.model.tokenizer.vocab
+        return {"encoder": {"file": "encoder.onnx", "inputs": enc_in, "outputs": enc_out},
+                "stream_step": {"file": "stream_step.onnx",
+                                "inputs": [_spec("x_tokens", ["batch", "length"], "int64"),
+                                           _spec("y_tokens", ["batch", "length"], "int64"),
+                                           _spec("memory", ["batch", tokens, d], "float32"),
+                                           _spec("memory_pos", ["batch", tokens, d], "float32")],
+                                "outputs": [_spec("x_logits", ["batch", vocab], "float32"),
+                                            _spec("y_logits", ["batch", vocab], "float32")]}}
     if cfg.kind == "parkinge2e":
         vocab = loaded.model.tokenizer.vocab
         return {"encoder": {"file": "encoder.onnx", "inputs": enc_in, "outputs": enc_out},
@@ -151,7 +162,7 @@ def export_loaded(loaded: LoadedModel, out_dir: str | Path, opset: int = DEFAULT
     require_onnx()
     import onnx
 
-    from multipark.export.graphs import DecoderStepGraph, EncoderGraph, TokenStepGraph
+    from multipark.export.graphs import DecoderStepGraph, EncoderGraph, StreamStepGraph, TokenStepGraph
 
     cfg = loaded.config
     if cfg.kind not in EXPORTABLE_KINDS:
@@ -163,20 +174,25 @@ def export_loaded(loaded: LoadedModel, out_dir: str | Path, opset: int = DEFAULT
     graphs = _graph_specs(loaded)
     x = _example_inputs(loaded)
     enc_args = (x["bev"], x["target_pose"]) + ((x["images"],) if cfg.camera_mode else ())
-    encoder = EncoderGraph(loaded.model, cross_kv=cfg.kind == "multipark")
+    segment_queries = cfg.kind in ("multipark", "onlyreg")
+    encoder = EncoderGraph(loaded.model, cross_kv=segment_queries)
     tmp = Path(tempfile.mkdtemp(prefix=".export-", dir=out))
     try:
         _export(encoder, enc_args, tmp / "encoder.onnx", graphs["encoder"], opset)
         with torch.no_grad():
             enc_out = encoder(*enc_args)
-        if cfg.kind == "multipark":
+        if segment_queries:
             starts = torch.tensor([[[0.0, 0.0, 0.0], [1.0, 0.5, 0.2], [-2.0, 1.0, -0.3]]]).expand(2, 3, 3).contiguous()
             _export(DecoderStepGraph(loaded.model), (starts, x["target_pose"], enc_out[4], enc_out[5]),
                     tmp / "decoder_step.onnx", graphs["decoder_step"], opset)
-        else:
+        elif cfg.kind == "parkinge2e":
             tokens = torch.tensor([[loaded.model.tokenizer.bos, 3, 5]] * 2)
             _export(TokenStepGraph(loaded.model), (tokens, enc_out[0], enc_out[1]), tmp / "token_step.onnx",
                     graphs["token_step"], opset)
+        else:
+            tokens = torch.tensor([[loaded.model.tokenizer.bos, 3, 5]] * 2)
+            _export(StreamStepGraph(loaded.model), (tokens, tokens.flip(1), enc_out[0], enc_out[1]),
+                    tmp / "stream_step.onnx", graphs["stream_step"], opset)
         manifest = {
             "format": "multipark-onnx", "version": FORMAT_VERSION, "opset": opset,
             "torch": torch.__version__, "onnx": onnx.__version__,

@@ -2,7 +2,7 @@
 
 :func:`load_ort_model` reads a folder written by :func:`~multipark.export.onnx_export.export_onnx`
 and returns a :class:`~multipark.model.load.LoadedModel` whose ``model`` is an :class:`OrtMultiPark`
-(or an :class:`OrtParkingE2E`): the torch network's ``encode`` / ``decode`` / ``generate`` with
+(or :class:`OrtOnlyReg`, :class:`OrtParkingE2E`, :class:`OrtTransParking`): the torch network's ``encode`` / ``decode`` / ``generate`` with
 torch tensors in and out, so :class:`~multipark.planner.learned.LearnedPlanner`,
 :class:`~multipark.planner.beam.BeamDecoder` and :class:`~multipark.planner.camera_planner.CameraPlanner`
 plan with it as they plan with the torch network (``runtime="onnx"``).
@@ -323,9 +323,7 @@ class OrtParkingE2E(OrtModel):
         allowed_x[tok.eos] = 0.0
         for position in range(1, self.max_len):
             logits = self.graphs.run("token_step", {"tokens": seq, "memory": memory, "memory_pos": pos})["logits"]
-            z = logits + (allowed_x if position % 2 == 1 else allowed_y)
-            m = z.max(-1, keepdims=True)
-            logp = z - (m + np.log(np.exp(z - m).sum(-1, keepdims=True)))
+            logp = _log_softmax(logits + (allowed_x if position % 2 == 1 else allowed_y))
             nxt = logp.argmax(-1)
             log_score = log_score + np.where(done, np.float32(0.0), _take(logp[:, None], nxt[:, None])[:, 0])
             nxt = np.where(done, tok.pad, nxt)
@@ -342,6 +340,86 @@ class OrtParkingE2E(OrtModel):
         return out
 
 
+class OrtOnlyReg(OrtMultiPark):
+    """OnlyReg on ONNX Runtime: :class:`~multipark.model.baselines.only_reg.OnlyReg`'s one regressed path."""
+
+    def rollout(self, scene: dict, top_k: int = 1) -> dict[str, np.ndarray]:
+        """Both gears' chains (``top_k`` not used); ``log_score`` also counts the first segment's validity."""
+        out = super().rollout(scene, 1)
+        b = scene["np_target_pose"].shape[0]
+        v0 = self.step(scene, np.zeros((b, 1, 3), dtype=np.float32))["valid_logits"][:, 0, :, 0]  # (B, 2)
+        out["log_score"] = (out["log_score"] + np.take_along_axis(_log_sigmoid(v0), out["branch_row"], 1)
+                            ).astype(np.float32)
+        return out
+
+    def generate(self, bev, target_pose, top_k: int = 1, images=None, scene: dict | None = None) -> dict:
+        out = super().generate(bev, target_pose, 1, images=images, scene=scene)
+        out = {name: v[:, :1] for name, v in out.items()}
+        out["score"] = torch.ones_like(out["log_score"])
+        return out
+
+
+class OrtTransParking(OrtModel):
+    """TransParking on ONNX Runtime: greedy lockstep decoding of both streams with ``stream_step.onnx``, as
+    :meth:`~multipark.model.baselines.trans_parking.TransParking.generate` decodes."""
+
+    def __init__(self, graphs: OrtGraphs, config: ModelConfig) -> None:
+        super().__init__(graphs, config)
+        from multipark.model.baselines.coord_tokens import CoordTokenizer
+
+        self.tokenizer = CoordTokenizer(config)
+        self.max_len = config.path_points + 2
+
+    def generate(self, bev, target_pose, top_k: int = 1, images=None, scene: dict | None = None) -> dict:
+        from multipark.model.baselines.waypoint_path import chunk_output, points_to_chunks
+
+        tok, cfg = self.tokenizer, self.config
+        scene = self.encode(bev, target_pose, images) if scene is None else scene
+        memory, pos = scene["memory"].numpy(), scene["memory_pos"].numpy()
+        b = memory.shape[0]
+        xs = np.full((b, 1), tok.bos, dtype=np.int64)
+        ys = xs.copy()
+        done = np.zeros(b, dtype=bool)
+        log_score = np.zeros(b, dtype=np.float32)
+        allow_x = np.full(tok.vocab, -np.inf, dtype=np.float32)
+        allow_x[: tok.n_bins] = 0.0
+        allow_y = allow_x.copy()
+        allow_x[tok.eos] = 0.0
+        zero = np.float32(0.0)
+        for _ in range(1, self.max_len):
+            out = self.graphs.run("stream_step", {"x_tokens": xs, "y_tokens": ys, "memory": memory, "memory_pos": pos})
+            px, py = _log_softmax(out["x_logits"] + allow_x), _log_softmax(out["y_logits"] + allow_y)
+            nx, ny = px.argmax(-1), py.argmax(-1)
+            end = nx == tok.eos
+            step_logp = _take(px[:, None], nx[:, None])[:, 0] + np.where(end, zero, _take(py[:, None], ny[:, None])[:, 0])
+            log_score = log_score + np.where(done, zero, step_logp)
+            nx = np.where(done, tok.pad, nx)
+            ny = np.where(done | end, tok.pad, ny)
+            xs, ys = np.concatenate([xs, nx[:, None]], 1), np.concatenate([ys, ny[:, None]], 1)
+            done = done | end
+            if done.all():
+                break
+        chunks = []
+        for x_row, y_row in zip(torch.from_numpy(xs[:, 1:]), torch.from_numpy(ys[:, 1:])):
+            stop = (x_row == tok.eos) | (x_row == tok.pad)
+            n = int(stop.nonzero()[0, 0]) if bool(stop.any()) else x_row.numel()
+            pts = torch.stack([tok.to_metres(x_row[:n], 0), tok.to_metres(y_row[:n], 1)], dim=-1)
+            chunks.append([points_to_chunks(pts.double().numpy(), cfg.n_segments, cfg.n_pieces)])
+        out = chunk_output(chunks, cfg, torch.zeros(1))
+        out["log_score"] = torch.from_numpy(log_score)[:, None]
+        out["score"] = torch.ones_like(out["log_score"])
+        return out
+
+
+def _log_softmax(z: np.ndarray) -> np.ndarray:
+    m = z.max(-1, keepdims=True)
+    return z - (m + np.log(np.exp(z - m).sum(-1, keepdims=True)))
+
+
+ORT_MODELS = {"multipark": OrtMultiPark, "onlyreg": OrtOnlyReg, "parkinge2e": OrtParkingE2E,
+              "transparking": OrtTransParking}
+
+
 def load_ort_model(folder: str | Path, threads: int = 1) -> LoadedModel:
     """The network of an export folder on ONNX Runtime, with its config and vehicle.
 
@@ -355,7 +433,9 @@ def load_ort_model(folder: str | Path, threads: int = 1) -> LoadedModel:
         vehicle = vehicle_of(m.get("vehicle", {}))
     except (KeyError, TypeError, ValueError) as e:
         raise InputError(f"unusable manifest: {e}", file=str(Path(folder) / "manifest.json")) from None
-    model = OrtParkingE2E(graphs, config) if config.kind == "parkinge2e" else OrtMultiPark(graphs, config)
+    if config.kind not in ORT_MODELS:
+        raise InputError(f"no ONNX Runtime back end for {config.kind} models", file=str(folder))
+    model = ORT_MODELS[config.kind](graphs, config)
     return LoadedModel(model=model, config=config, vehicle=vehicle, step=m.get("step"))
 
 
