@@ -28,7 +28,6 @@ import multiprocessing as mp
 import platform
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -199,17 +198,17 @@ def main() -> None:
                 path = work / f"{name}-{lv}-{setting}.json"
                 t0 = time.time()
                 if setting == "open":
-                    obj = load_or(path, lambda: [p.to_dict() for p in pool_map(_plan, scenes, name, ckpt,
-                                                                                 args.workers)])
+                    obj = load_or(path, lambda sc=scenes, n=name, ck=ckpt: [
+                        p.to_dict() for p in pool_map(_plan, sc, n, ck, args.workers)])
                     from multipark.io.plan_io import plan_from_dict
 
                     plans = [plan_from_dict(p) for p in obj]
                     res = evaluate(scenes, PlanFile(planner=name, plans=plans), progress=False)
                 else:
-                    obj = load_or(path, lambda: pool_map(_drive, scenes, name, ckpt, args.workers))
+                    obj = load_or(path, lambda sc=scenes, n=name, ck=ckpt: pool_map(_drive, sc, n, ck, args.workers))
                     drives = [drive_from_dict(d) for d, _, _ in obj]
                     res = evaluate_drives(scenes, name, drives, progress=False)
-                    for (d, cpu, plan_s), drv in zip(obj, drives):
+                    for (_, cpu, plan_s), drv in zip(obj, drives):
                         speed["sim_s"] += float(drv.trajectory[-1, 0] - drv.trajectory[0, 0])
                         speed["cpu_s"] += cpu
                         speed["plan_s"] += plan_s
