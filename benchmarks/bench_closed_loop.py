@@ -176,6 +176,7 @@ def main() -> None:
     ap.add_argument("--movers", type=int, default=2, help="movers per scene in the mover setting")
     ap.add_argument("--mover-seed", type=int, default=7)
     ap.add_argument("--mover-planners", default="multipark", help="planners also driven with movers")
+    ap.add_argument("--levels", default=",".join(LEVELS), help="comma-separated levels to run")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--work", default="runs/closed_loop")
     ap.add_argument("--out", default="docs/benchmarks/closed_loop.md")
@@ -183,7 +184,7 @@ def main() -> None:
     work = Path(args.work)
     work.mkdir(parents=True, exist_ok=True)
     checkpoints = {"expert": None, "multipark": "default", "camera": "camera"}
-    suites = {lv: read_scenes(Path(args.suites) / f"test-{lv}.json")[:args.scenes] for lv in LEVELS}
+    suites = {lv: read_scenes(Path(args.suites) / f"test-{lv}.json")[:args.scenes] for lv in args.levels.split(",")}
     results: dict = {}
     speed = {"sim_s": 0.0, "cpu_s": 0.0, "plan_s": 0.0}
     crosses = []
@@ -192,7 +193,7 @@ def main() -> None:
         settings = [("open", False), ("closed", False)]
         if name in args.mover_planners.split(","):
             settings.append(("movers", True))
-        for lv in LEVELS:
+        for lv in [lv for lv in LEVELS if lv in args.levels.split(",")]:
             for setting, movers in settings:
                 scenes = with_movers(suites[lv], args.movers, args.mover_seed) if movers else suites[lv]
                 path = work / f"{name}-{lv}-{setting}.json"
