@@ -16,8 +16,8 @@ longer than that stopping time before it; a mover walking into a standing car is
     python benchmarks/bench_closed_loop.py --suites runs/suites --scenes 100 --workers 2 \\
         --work runs/closed_loop --out docs/benchmarks/closed_loop.md
 
-Resumable: each planner x level x setting writes ``WORK/NAME-LEVEL-SETTING.json`` (drives or plans)
-and is skipped when present.
+Resumable: each planner x level x setting writes ``WORK/NAME-LEVEL-SETTING-nSCENES.json`` (drives or plans)
+and is skipped when present (``-nSCENES`` in the name: another ``--scenes`` is driven anew).
 """
 
 from __future__ import annotations
@@ -196,7 +196,7 @@ def main() -> None:
         for lv in [lv for lv in LEVELS if lv in args.levels.split(",")]:
             for setting, movers in settings:
                 scenes = with_movers(suites[lv], args.movers, args.mover_seed) if movers else suites[lv]
-                path = work / f"{name}-{lv}-{setting}.json"
+                path = work / f"{name}-{lv}-{setting}-n{args.scenes}.json"
                 t0 = time.time()
                 if setting == "open":
                     obj = load_or(path, lambda sc=scenes, n=name, ck=ckpt: [
