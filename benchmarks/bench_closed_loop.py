@@ -227,7 +227,7 @@ def main() -> None:
 def write_report(args, results: dict, speed: dict, crosses: list) -> None:
     lines = ["# Closed loop against open loop", "",
              "Written by `benchmarks/bench_closed_loop.py` (its docstring has the definitions):", "",
-             f"    python benchmarks/bench_closed_loop.py --suites {args.suites} --scenes {args.scenes} --planners "
+             f"    python benchmarks/bench_closed_loop.py --suites {args.suites} --scenes {args.scenes} --levels {args.levels} --planners "
              f"{args.planners} --movers {args.movers} --mover-seed {args.mover_seed} --mover-planners "
              f"{args.mover_planners} --workers {args.workers} --work {args.work} --out {args.out}", "",
              f"Machine: {cpu_name()}, {platform.platform()}; {args.workers} worker processes of one thread. Data: the "
