@@ -29,7 +29,7 @@ from tqdm import tqdm
 
 from multipark.benchmark.eval_sets import EvalSet
 from multipark.benchmark.layout import Layout, is_newer
-from multipark.benchmark.runner import plan_settings
+from multipark.benchmark.runner import _ids, _read, plan_settings
 from multipark.benchmark.runs import Run
 from multipark.benchmark.spec import EXPERT, BenchmarkSpec
 from multipark.dataset.splits import SUITE_DIFFICULTIES
@@ -69,21 +69,6 @@ def driven_folders(spec: BenchmarkSpec, runs: dict[str, Run]) -> list[str]:
 
 def _sources(layout: Layout, run: str, es: EvalSet) -> list[Path]:
     return [es.file] + ([] if run == EXPERT else [layout.checkpoint(run)])
-
-
-def _read(path: Path) -> dict | None:
-    try:
-        obj = read_json(path)
-    except InputError:
-        return None
-    return obj if isinstance(obj, dict) else None
-
-
-def _ids(rows) -> list | None:
-    try:
-        return [r["scene_id"] for r in rows]
-    except (TypeError, KeyError):
-        return None
 
 
 def drives_fresh(layout: Layout, spec: BenchmarkSpec, run: str, es: EvalSet) -> bool:
