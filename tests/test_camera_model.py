@@ -24,8 +24,8 @@ RASTER_CONFIG_KEYS = sorted(
     ["anchor_length_max", "anchor_length_min", "anchor_turn_max", "attn_dropout", "bev_height", "bev_resolution",
      "bev_width", "bev_x_max", "bev_y_max", "coord_bins", "d_model", "dropout", "ds_max", "ds_min", "encoder_bf16",
      "encoder_channels", "ffn_dim", "in_channels", "kappa_max", "kind", "n_dec_layers", "n_heads", "n_lat", "n_lon",
-     "n_paths", "n_pieces", "n_segments", "occ_fill", "path_points", "pe_max_period", "pe_min_period", "use_occ",
-     "use_psd"])
+     "n_paths", "n_pieces", "n_segments", "occ_fill", "path_points", "pe_max_period", "pe_min_period", "token_pool",
+     "use_occ", "use_psd"])
 
 
 @pytest.fixture(scope="module")

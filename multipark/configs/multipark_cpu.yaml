@@ -24,12 +24,13 @@ model:
   in_channels: 3
   use_occ: true            # false: ablation "w/o OCC"
   use_psd: true            # false: ablation "w/o PSD"
-  encoder_channels: [16, 32, 64]   # 3 stride-2 stages -> 25 x 20 scene tokens
+  encoder_channels: [16, 32, 64]   # 3 stride-2 stages -> 25 x 20 feature cells (the OCC / PSD heads read them)
+  token_pool: 2            # scene tokens from 2 x 2 cells: 13 x 10 + 1 tokens (docs/benchmarks/train.md)
   d_model: 64
   n_heads: 4
   n_dec_layers: 4
   ffn_dim: 256
-  dropout: 0.1
+  dropout: 0.0             # 0.1 costs a quarter of a stage-1 step on this CPU (docs/benchmarks/train.md)
   attn_dropout: 0.0
   encoder_bf16: true       # the BEV encoder under bfloat16 autocast (docs/benchmarks/train.md)
   pe_min_period: 1.0
@@ -85,7 +86,7 @@ batch_size: 8              # per process: global batch 16
 processes: 2               # data-parallel processes (docs/benchmarks/train.md)
 num_workers: 0
 length_grouping: 10        # batches of similar path lengths: 4.2 instead of 6.6 decoded contexts per sample (multipark/training/batching.py)
-stage1_steps: 15000
+stage1_steps: 24000
 stage2_steps: 0            # > 0: argmax finetuning (the card compares 300); 0 = "w/o argmax finetuning"
 lr: 0.0005
 stage2_lr: 0.0001

@@ -66,8 +66,8 @@ def _graph_specs(loaded: LoadedModel) -> dict[str, dict]:
     """Input / output specs of each graph of a model (manifest entries)."""
     cfg = loaded.config
     h, w, d = cfg.bev_height, cfg.bev_width, cfg.d_model
-    stride = cfg.stride
-    tokens = -(-h // stride) * -(-w // stride) + 1
+    gh, gw = cfg.token_grid()
+    tokens = gh * gw + 1
     enc_in = [_spec("bev", ["batch", 3, h, w], "float32"), _spec("target_pose", ["batch", 3], "float32")]
     if cfg.camera_mode:
         cams = loaded.model.encoder.camera

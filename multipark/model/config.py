@@ -33,7 +33,8 @@ class ModelConfig:
     encoder_bf16: bool = False  # run the convolutional BEV encoder under bfloat16 autocast (oneDNN/AMX on CPU)
     occ_fill: str = "centre"  # OCC raster cells: "centre" (centre inside an obstacle) or "cover" (any part touched)
     # --- BEV encoder
-    encoder_channels: tuple[int, ...] = (16, 32, 64)  # one stride-2 residual stage each: 3 stages -> tokens at 1/8
+    encoder_channels: tuple[int, ...] = (16, 32, 64)  # one stride-2 residual stage each: 3 stages -> features at 1/8
+    token_pool: int = 1  # scene tokens from token_pool x token_pool cells of those features (a strided projection)
     # --- transformer decoder
     d_model: int = 64  # D: hidden size of tokens and queries
     n_heads: int = 4  # attention heads per layer
@@ -84,6 +85,8 @@ class ModelConfig:
             raise ValueError(f"need 0 < ds_min < ds_max, got {self.ds_min}, {self.ds_max}")
         if self.kappa_max <= 0.0:
             raise ValueError(f"kappa_max must be positive, got {self.kappa_max}")
+        if self.token_pool < 1:
+            raise ValueError(f"token_pool must be >= 1, got {self.token_pool}")
         if not self.encoder_channels:
             raise ValueError("encoder_channels must name at least one stage")
         if self.occ_fill not in ("centre", "cover"):
@@ -137,6 +140,16 @@ class ModelConfig:
     def stride(self) -> int:
         """Downsampling of the scene tokens relative to the BEV raster."""
         return 2 ** len(self.encoder_channels)
+
+    @property
+    def token_stride(self) -> int:
+        """Downsampling of the scene tokens relative to the BEV raster: ``stride * token_pool``."""
+        return self.stride * self.token_pool
+
+    def token_grid(self) -> tuple[int, int]:
+        """``(h, w)``: rows and columns of the scene-token grid (the feature grid padded to whole pools)."""
+        h, w = -(-self.bev_height // self.stride), -(-self.bev_width // self.stride)
+        return -(-h // self.token_pool), -(-w // self.token_pool)
 
     def to_dict(self) -> dict:
         """The fields; in raster mode without the input-mode and camera fields (a raster config reads as before)."""

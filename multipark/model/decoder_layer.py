@@ -29,7 +29,12 @@ class DecoderLayer(nn.Module):
         self.norm3 = nn.LayerNorm(d_model)
         self.drop = nn.Dropout(dropout)
 
-    def forward(self, query: Tensor, query_pos: Tensor, memory: Tensor, memory_pos: Tensor) -> Tensor:
+    def cross_kv(self, memory: Tensor, memory_pos: Tensor) -> tuple[Tensor, Tensor]:
+        """This layer's cross-attention keys and values of the scene tokens, ``(B, heads, T, D / heads)`` each."""
+        return self.cross_attn.project_kv(memory + memory_pos, memory)
+
+    def forward(self, query: Tensor, query_pos: Tensor, memory: Tensor, memory_pos: Tensor,
+                kv: tuple[Tensor, Tensor] | None = None) -> Tensor:
         """Update the queries.
 
         Args:
@@ -37,6 +42,8 @@ class DecoderLayer(nn.Module):
             query_pos: ``(B, S, D)`` positional query ``PE(s_{j-1})`` of each context's start.
             memory: ``(B, T, D)`` scene tokens (values).
             memory_pos: ``(B, T, D)`` token position encodings (added to the keys).
+            kv: this layer's :meth:`cross_kv` of ``memory`` when the caller has it (several decodes of
+                one scene), else computed here.
 
         Returns:
             ``(B, S, Q, D)``.
@@ -47,5 +54,6 @@ class DecoderLayer(nn.Module):
         x = x + self.drop(self.self_attn(h, h, h))
         x = x.reshape(b, s, q, d)
         h = (self.norm2(x) + query_pos.unsqueeze(2)).reshape(b, s * q, d)
-        x = x + self.drop(self.cross_attn(h, memory + memory_pos, memory)).reshape(b, s, q, d)
+        k, v = self.cross_kv(memory, memory_pos) if kv is None else kv
+        x = x + self.drop(self.cross_attn.attend(h, k, v)).reshape(b, s, q, d)
         return x + self.drop(self.ffn(self.norm3(x)))

@@ -59,8 +59,10 @@ class MultiPark(nn.Module):
     # ------------------------------------------------------------------ building blocks
     def encode(self, bev: Tensor, target_pose: Tensor, images: Tensor | None = None) -> dict[str, Tensor]:
         """``(B, 3, H, W)`` rasters and ``(B, 3)`` target pose (camera mode: and ``(B, C, 3, H_img, W_img)``
-        images) -> scene dict (see :class:`SceneEncoder`)."""
-        return self.encoder(bev, target_pose, images)
+        images) -> scene dict (see :class:`SceneEncoder`), with every decoder layer's cross-attention keys
+        and values of the scene tokens (:meth:`SegmentDecoder.with_cross_kv`), projected once for all
+        the decodes of the scene (the rollout's segments, the beam's steps)."""
+        return self.decoder.with_cross_kv(self.encoder(bev, target_pose, images))
 
     def decode(self, scene: dict[str, Tensor], starts: Tensor) -> dict[str, Tensor]:
         """``(B, S, 3)`` start poses -> per-query chunks, scores, validity (see :class:`SegmentDecoder`)."""

@@ -1,6 +1,8 @@
 """Scene encoder: BEV rasters and target pose -> scene tokens (keys/values of the decoder).
 
-Tokens are the encoder's strided feature cells projected to ``D`` plus one *target token*
+Tokens are the encoder's strided feature cells projected to ``D`` (with ``token_pool > 1``, each
+token a strided projection of a ``token_pool x token_pool`` block of cells, the feature grid
+zero-padded at its far edges to whole blocks) plus one *target token*
 (an embedding of the target pose in the ego frame), layer-normalised. Their positional
 encodings (added to the keys only, DETR-style) are the fixed 2-D sinusoids of each cell
 centre expressed in the target slot frame; the target token's is the encoding of the
@@ -16,6 +18,7 @@ heads perceive from the images alone.
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 from torch import Tensor, nn
 
 from multipark.model.bev_encoder import BEVEncoder
@@ -39,7 +42,8 @@ class SceneEncoder(nn.Module):
             self.bev_encoder = BEVEncoder(config, in_channels=config.camera_features + 1)
         else:
             self.bev_encoder = BEVEncoder(config)
-        self.proj = nn.Conv2d(config.encoder_channels[-1], config.d_model, 1)
+        pool = config.token_pool
+        self.proj = nn.Conv2d(config.encoder_channels[-1], config.d_model, pool, stride=pool)
         self.target_embed = PoseEmbedding(config.d_model, config.pe_min_period, config.pe_max_period)
         self.target_type = nn.Parameter(torch.zeros(config.d_model))
         self.norm = nn.LayerNorm(config.d_model)
@@ -57,9 +61,9 @@ class SceneEncoder(nn.Module):
         return bev * keep.view(1, -1, 1, 1)
 
     def cell_centres(self, h: int, w: int, like: Tensor) -> Tensor:
-        """Ego-frame centres ``(h * w, 2)`` of the strided feature cells (row-major)."""
+        """Ego-frame centres ``(h * w, 2)`` of the token cells (row-major)."""
         cfg = self.config
-        cell = cfg.bev_resolution * cfg.stride
+        cell = cfg.bev_resolution * cfg.token_stride
         i = torch.arange(h, device=like.device, dtype=like.dtype)
         j = torch.arange(w, device=like.device, dtype=like.dtype)
         x = cfg.bev_x_max - (i + 0.5) * cell
@@ -90,7 +94,11 @@ class SceneEncoder(nn.Module):
         """
         cfg = self.config
         enc = self.bev_encoder(self.bev_input(bev, images))
-        feats = self.proj(enc["features"])  # (B, D, h, w)
+        feats = enc["features"]
+        pool = cfg.token_pool
+        if pool > 1:  # pad the far edges to whole pools: (B, C, h8, w8) -> (B, C, pool * h, pool * w)
+            feats = F.pad(feats, (0, -feats.shape[-1] % pool, 0, -feats.shape[-2] % pool))
+        feats = self.proj(feats)  # (B, D, h, w)
         b, d, h, w = feats.shape
         cells = feats.flatten(2).transpose(1, 2)  # (B, h*w, D)
         target_tok = self.target_embed(target_pose) + self.target_type  # (B, D)
