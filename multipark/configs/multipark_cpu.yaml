@@ -86,7 +86,7 @@ batch_size: 8              # per process: global batch 16
 processes: 2               # data-parallel processes (docs/benchmarks/train.md)
 num_workers: 0
 length_grouping: 10        # batches of similar path lengths: 4.2 instead of 6.6 decoded contexts per sample (multipark/training/batching.py)
-stage1_steps: 24000
+stage1_steps: 18000
 stage2_steps: 0            # > 0: argmax finetuning (the card compares 300); 0 = "w/o argmax finetuning"
 lr: 0.0005
 stage2_lr: 0.0001

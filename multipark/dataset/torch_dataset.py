@@ -49,12 +49,16 @@ class ShardDataset(Dataset):
             the sample's items, :class:`~multipark.dataset.camera_images.JpegStore`) and decoded on
             each access (about 2 ms a sample of four images).
         camera_dirs: the camera folder of each root (default ``ROOT/cameras``).
+        cache_dir: with ``cache``, keep the built items on disk under this folder instead
+            (:class:`~multipark.dataset.item_store.ItemStore`, in a subfolder named after everything
+            the items depend on): shared by every process reading the dataset and kept for later
+            runs. A folder that cannot be written falls back to the in-memory cache.
     """
 
     def __init__(self, roots: str | os.PathLike | list, bev: BEVConfig = BEVConfig(), max_segments: int = 8,
                  pieces: int = 16, max_points: int = 512, kinds: tuple[str, ...] = ("full", "shift", "along"),
                  limit: int | None = None, cache: bool = False, images: bool = False,
-                 camera_dirs: list | None = None):
+                 camera_dirs: list | None = None, cache_dir: str | os.PathLike | None = None):
         roots = [roots] if isinstance(roots, (str, os.PathLike)) else list(roots)
         cameras = CameraImages(roots, camera_dirs) if images else None
         self.bev, self.max_segments, self.pieces, self.max_points = bev, max_segments, pieces, max_points
@@ -62,8 +66,10 @@ class ShardDataset(Dataset):
         self._parsed: dict[int, object] = {}
         self._items: list[tuple[int, list[float], list[dict]]] = []  # (scene ref, start, solution)
         self._image_refs: list[tuple[int, int, int]] = []  # per item: (root, shard, sample) of its images
+        sources = []  # per root: its digest and the shards read (what the items depend on)
         for r, root in enumerate(roots):
             config, digest = read_manifest_digest(root)
+            sources.append({"digest": digest, "shards": []})
             for k in range(config.num_shards):
                 try:
                     shard = read_dataset_shard(root, k, config, digest)
@@ -73,6 +79,7 @@ class ShardDataset(Dataset):
                     raise  # an invalid shard: one line naming it (multipark dataset regenerates it)
                 if cameras is not None:
                     cameras.check_shard(r, k, shard)
+                sources[-1]["shards"].append(k)
                 base = len(self._scenes)
                 self._scenes += shard["scenes"]
                 for n, s in enumerate(shard["samples"]):
@@ -86,13 +93,28 @@ class ShardDataset(Dataset):
             self._items = self._items[:limit]
         self._cameras = cameras
         self._image_refs = self._image_refs[:len(self._items)] if cameras is not None else []
-        self._cache = ItemCache(len(self._items)) if cache else None
+        self._cache = None
+        if cache:
+            self._cache = self._disk_cache(cache_dir, sources, kinds, limit) if cache_dir is not None else None
+            self._cache = ItemCache(len(self._items)) if self._cache is None else self._cache
         self._image_cache = JpegStore() if cache and images else None
         if not self._items:
             raise InputError("no samples found", file=", ".join(str(Path(r)) for r in roots))
 
     def __len__(self) -> int:
         return len(self._items)
+
+    def _disk_cache(self, folder, sources: list[dict], kinds, limit):
+        """An :class:`ItemStore` under ``folder`` for these items, or ``None`` where it cannot be written."""
+        from multipark.dataset.item_store import ItemStore, store_key
+
+        key = store_key({"sources": sources, "bev": repr(self.bev), "max_segments": self.max_segments,
+                         "pieces": self.pieces, "max_points": self.max_points, "kinds": list(kinds),
+                         "limit": limit, "items": len(self._items)})
+        try:
+            return ItemStore(Path(folder) / key, len(self._items))
+        except OSError:
+            return None
 
     def segment_counts(self) -> list[int]:
         """Per item, the segments of its GT path (the length that batches are grouped by)."""

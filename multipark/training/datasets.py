@@ -62,7 +62,7 @@ def prepare_data(config: TrainConfig, report: bool = True):
     _render_cameras(config, d.train_dir, report)
     opts = dict(bev=bev_config_of(m), max_segments=m.n_segments, pieces=m.n_pieces, max_points=d.max_points,
                 images=m.camera_mode)
-    train = ShardDataset(d.train_dir, kinds=d.kinds, cache=True, **opts)
+    train = ShardDataset(d.train_dir, kinds=d.kinds, cache=True, cache_dir=Path(d.train_dir) / ".items", **opts)
     val = None
     if val_cfg is not None:
         if report:
