@@ -8,6 +8,8 @@
 # model's weights (init_from, multipark/training/warm_start.py): the decoder, the heads and the BEV
 # encoder past its first convolution start trained; the image backbone and the encoder's first
 # convolution (33 camera-feature channels instead of 3 rasters) start fresh.
+# The shipped camera checkpoint was warm-started from the raster checkpoint shipped at commit c936334
+# (git show c936334:multipark/assets/multipark_default.pt > old.pt; init_from: old.pt reproduces it).
 # 6500 steps at about 0.88 s each on 2 cores (18 samples/s): about 95 min of optimizer steps.
 base: multipark_cpu
 model:
@@ -17,5 +19,8 @@ model:
   camera_channels: [16, 24, 40]
   camera_features: 32
   camera_merge: mean
+  token_pool: 1            # the shipped camera checkpoint's network: one token per feature cell (25 x 20 + 1)
+  dropout: 0.1             # and dropout 0.1, as the raster default it was warm-started from had then
 stage1_steps: 6500
-init_from: multipark_default.pt  # the shipped raster model (multipark/assets)
+init_from: multipark_default.pt  # the shipped raster model (multipark/assets); tensors of another shape
+                                 # (the token projection of a token_pool 2 model) start fresh
