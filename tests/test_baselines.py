@@ -105,7 +105,7 @@ def test_waypoint_adapter_splits_by_motion_direction():
     back = np.stack([4.0 - np.linspace(0.5, 2.0, 4), -0.1 * np.linspace(0.5, 2.0, 4) ** 2], axis=1)
     chunks = points_to_chunks(np.concatenate([fwd, back]), n_segments=8, n_pieces=8)
     assert [g for g, _, _ in chunks] == [1, -1]
-    assert abs(chunks[0][1] * 8 - 4.0) < 1e-6 and np.allclose(chunks[0][2], 0.0)
+    assert abs(chunks[0][1] * 8 - 4.0) < 1e-4 and np.allclose(chunks[0][2], 0.0, atol=0.01)  # a fit: nearly straight
     assert chunks[1][1] * 8 > 1.9
     assert chunks[1][2].shape == (8,)
     assert points_to_chunks(np.concatenate([-fwd, -fwd[-1:]]), 8, 8)[0][0] == -1  # reversing first

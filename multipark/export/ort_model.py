@@ -332,7 +332,7 @@ class OrtParkingE2E(OrtModel):
             if done.all():
                 break
         like = torch.zeros(1)
-        chunks = [[points_to_chunks(p.double().numpy(), cfg.n_segments, cfg.n_pieces)]
+        chunks = [[points_to_chunks(p.double().numpy(), cfg.n_segments, cfg.n_pieces, cfg.kappa_max)]
                   for p in tok.decode(torch.from_numpy(seq))]
         out = chunk_output(chunks, cfg, like)
         out["log_score"] = torch.from_numpy(log_score)[:, None]
@@ -404,7 +404,7 @@ class OrtTransParking(OrtModel):
             stop = (x_row == tok.eos) | (x_row == tok.pad)
             n = int(stop.nonzero()[0, 0]) if bool(stop.any()) else x_row.numel()
             pts = torch.stack([tok.to_metres(x_row[:n], 0), tok.to_metres(y_row[:n], 1)], dim=-1)
-            chunks.append([points_to_chunks(pts.double().numpy(), cfg.n_segments, cfg.n_pieces)])
+            chunks.append([points_to_chunks(pts.double().numpy(), cfg.n_segments, cfg.n_pieces, cfg.kappa_max)])
         out = chunk_output(chunks, cfg, torch.zeros(1))
         out["log_score"] = torch.from_numpy(log_score)[:, None]
         out["score"] = torch.ones_like(out["log_score"])

@@ -113,7 +113,7 @@ class ParkingE2E(nn.Module):
             if bool(done.all()):
                 break
         cfg = self.config
-        chunks = [[points_to_chunks(p.cpu().double().numpy(), cfg.n_segments, cfg.n_pieces)]
+        chunks = [[points_to_chunks(p.cpu().double().numpy(), cfg.n_segments, cfg.n_pieces, cfg.kappa_max)]
                   for p in tok.decode(seq)]
         out = chunk_output(chunks, cfg, bev)
         out["log_score"] = log_score[:, None]

@@ -4,8 +4,9 @@ The autoregressive transformer is replaced by an MLP on pooled scene features: t
 scene's cell tokens, its target token and the raw target pose ``(x, y, cos ψ, sin ψ)`` ->
 all ``P`` waypoints ``(x, y, ψ)`` of ``K = n_paths`` anchor-free paths and one score logit per
 path. Training: :class:`~multipark.model.baselines.parking_mlp_criterion.ParkingMLPCriterion`.
-``generate`` turns each path into gear segments with the adapter of :mod:`.waypoint_path`
-and returns all ``K`` paths best first (``top_k`` is not used). The scene encoder reads the rasters,
+``generate`` turns each path into gear segments with the adapter of :mod:`.waypoint_path`, its
+curvature-limited fit matching the regressed headings as well as the points (so the final heading is the
+network's), and returns all ``K`` paths best first (``top_k`` is not used). The scene encoder reads the rasters,
 or in camera mode (``ModelConfig.input_mode``) the ``images`` and the target channel.
 """
 
@@ -75,8 +76,9 @@ class ParkingMLP(nn.Module):
         log_score = torch.log_softmax(out["path_logits"], dim=-1)
         order = log_score.argsort(dim=-1, descending=True)
         poses = out["path_poses"].gather(1, order[..., None, None].expand_as(out["path_poses"]))
-        pts = poses[..., :2].cpu().double().numpy()
-        chunks = [[points_to_chunks(path, cfg.n_segments, cfg.n_pieces) for path in row] for row in pts]
+        poses = poses.cpu().double().numpy()  # (B, K, P, 3): the regressed headings are fitted with the points
+        chunks = [[points_to_chunks(path[:, :2], cfg.n_segments, cfg.n_pieces, cfg.kappa_max, yaw=path[:, 2])
+                   for path in row] for row in poses]
         res = chunk_output(chunks, cfg, bev)
         res["log_score"] = log_score.gather(1, order)
         res["score"] = res["log_score"].exp()

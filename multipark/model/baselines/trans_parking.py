@@ -123,7 +123,7 @@ class TransParking(nn.Module):
             stop = (x_row == tok.eos) | (x_row == tok.pad)
             n = int(stop.nonzero()[0, 0]) if bool(stop.any()) else x_row.numel()
             pts = torch.stack([tok.to_metres(x_row[:n], 0), tok.to_metres(y_row[:n], 1)], dim=-1)
-            chunks.append([points_to_chunks(pts.cpu().double().numpy(), cfg.n_segments, cfg.n_pieces)])
+            chunks.append([points_to_chunks(pts.cpu().double().numpy(), cfg.n_segments, cfg.n_pieces, cfg.kappa_max)])
         out = chunk_output(chunks, cfg, bev)
         out["log_score"] = log_score[:, None]
         out["score"] = torch.ones_like(out["log_score"])

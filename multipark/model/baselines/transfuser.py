@@ -78,7 +78,7 @@ class TransFuser(nn.Module):
         cfg = self.config
         scene = self.encode(bev, target_pose, images) if scene is None else scene
         pts = self.waypoints(scene)["path_points"].cpu().double().numpy()
-        out = chunk_output([[points_to_chunks(p, cfg.n_segments, cfg.n_pieces)] for p in pts], cfg, bev)
+        out = chunk_output([[points_to_chunks(p, cfg.n_segments, cfg.n_pieces, cfg.kappa_max)] for p in pts], cfg, bev)
         out["log_score"] = bev.new_zeros(bev.shape[0], 1)
         out["score"] = torch.ones_like(out["log_score"])
         return out
