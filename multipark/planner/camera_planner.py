@@ -39,17 +39,15 @@ from multipark.planner.beam import BeamConfig, BeamDecoder, supports_beam
 from multipark.planner.camera_sensor import CameraSensor
 from multipark.planner.learned import DEFAULT_CHECKPOINT, _to_world, check_planner_options, load_runtime_model
 from multipark.planner.observation import CameraObservation
-from multipark.planner.selection import CandidateSelector, SelectionConfig
+from multipark.planner.selection import OCC_THRESHOLD, CandidateSelector, SelectionConfig
 from multipark.planner.start_check import vehicle_mismatch
 from multipark.scenes.model import Scene
-
-OCC_THRESHOLD = 0.5  # perceived occupancy: sigmoid(OCC logit) >= this
 
 
 class CameraPlanner:
     """A camera-mode checkpoint behind a planner that reads observations only (module docstring).
 
-    Args: as :class:`~multipark.planner.learned.LearnedPlanner`, plus ``occ_threshold``, the
+    Args: as :class:`~multipark.planner.learned.LearnedPlanner` (``max_candidates`` too), plus ``occ_threshold``, the
     probability from which a cell of the network's OCC map counts as occupied, and ``runtime``
     (``"torch"`` or ``"onnx"``, as there).
 
@@ -60,8 +58,8 @@ class CameraPlanner:
     def __init__(self, checkpoint: str | Path | None = None, top_k: int = 4, device: str = "cpu",
                  selection: str = "safety", selection_config: SelectionConfig = SelectionConfig(),
                  decoding: str = "auto", beam_config: BeamConfig = BeamConfig(), occ_threshold: float = OCC_THRESHOLD,
-                 runtime: str = "torch"):
-        check_planner_options(top_k, selection, decoding)
+                 runtime: str = "torch", max_candidates: int | None = None):
+        check_planner_options(top_k, selection, decoding, max_candidates)
         path = Path(checkpoint) if checkpoint is not None else DEFAULT_CHECKPOINT
         loaded = load_runtime_model(path, device, runtime)
         if loaded.config.input_mode != "camera":
@@ -72,6 +70,7 @@ class CameraPlanner:
         self.name = f"{loaded.config.method}-camera"
         self.checkpoint = path
         self.top_k, self.device = top_k, torch.device(device)
+        self.max_candidates = max_candidates
         self.bev = bev_config_of(loaded.config)
         self.camera_names = tuple(self.model.encoder.camera.camera_names)
         self.selection, self.selection_config = selection, selection_config
@@ -148,7 +147,7 @@ class CameraPlanner:
             cands_all, _ = self.candidates([self.inputs(observations[i]) for i in todo])
             for i, cands in zip(todo, cands_all):
                 obs = observations[i]
-                cands = [_to_world(np.asarray(obs.start, dtype=float), c) for c in cands]
+                cands = [_to_world(np.asarray(obs.start, dtype=float), c) for c in cands[:self.max_candidates]]
                 plans[i] = (Plan(scene_id=obs.scene_id, ok=True, path=cands[0].path, candidates=cands[1:]) if cands
                             else Plan(scene_id=obs.scene_id, ok=False, error="the model predicted no segment"))
         dt = (time.perf_counter() - t0) * 1000.0 / max(len(observations), 1)

@@ -70,13 +70,15 @@ def _input_mode(path: Path) -> str:
 def learned_planner(checkpoint: str | Path | None = None, *, top_k: int = 4, selection: str = "safety",
                     decoding: str = "auto", beam_config: BeamConfig = BeamConfig(),
                     selection_config: SelectionConfig = SelectionConfig(), perception_errors: NoiseConfig | None = None,
-                    perception_seed: int = 0, camera_seed: int = 0, device: str = "cpu", runtime: str = "torch"):
+                    perception_seed: int = 0, camera_seed: int = 0, device: str = "cpu", runtime: str = "torch",
+                    max_candidates: int | None = None):
     """A :class:`LearnedPlanner` for a raster checkpoint, a :class:`~multipark.planner.camera_planner.CameraPipeline`
     (a camera sensor seeded by ``camera_seed`` in front of a camera planner) for a camera-mode one.
 
     ``checkpoint`` is a path or a shipped name (:func:`resolve_checkpoint`: ``default``, ``camera``).
     ``runtime`` is ``"torch"`` or ``"onnx"`` (the checkpoint's ONNX export on ONNX Runtime, exported
     on first use: :class:`LearnedPlanner`); with ``"onnx"``, ``checkpoint`` may also be an export folder.
+    ``max_candidates`` keeps at most that many candidates per scene, the selected path first (``None``: all).
 
     Raises:
         FileNotFoundError: no such checkpoint file.
@@ -85,7 +87,7 @@ def learned_planner(checkpoint: str | Path | None = None, *, top_k: int = 4, sel
     """
     path = resolve_checkpoint(checkpoint)
     opts = dict(top_k=top_k, selection=selection, decoding=decoding, beam_config=beam_config,
-                selection_config=selection_config, device=device, runtime=runtime)
+                selection_config=selection_config, device=device, runtime=runtime, max_candidates=max_candidates)
     if _input_mode(path) == "camera":
         from multipark.planner.camera_planner import CameraPipeline, CameraPlanner
         from multipark.planner.camera_sensor import CameraSensor

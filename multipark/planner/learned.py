@@ -20,7 +20,7 @@ from multipark.model.load import load_model
 from multipark.plan import Candidate, Plan, Segment
 from multipark.plan import Path as PlanPath
 from multipark.planner.beam import BeamConfig, BeamDecoder, supports_beam
-from multipark.planner.selection import SELECTIONS, CandidateSelector, SelectionConfig
+from multipark.planner.selection import OCC_THRESHOLD, SELECTIONS, CandidateSelector, SelectionConfig
 from multipark.planner.start_check import start_overlaps, vehicle_mismatch
 from multipark.scenes.model import Scene
 from multipark.training.perception_noise import NoiseConfig, PerceptionNoise
@@ -31,10 +31,12 @@ RUNTIMES = ("torch", "onnx")  # what runs the network: torch, or its ONNX export
 MAX_TOP_K = 64  # first-segment branches per gear: more than any model has queries
 
 
-def check_planner_options(top_k: int, selection: str, decoding: str) -> None:
+def check_planner_options(top_k: int, selection: str, decoding: str, max_candidates: int | None = None) -> None:
     """Raises ValueError for a learned planner's options out of range (shared by both input modes)."""
     if top_k > MAX_TOP_K:
         raise ValueError(f"top_k must be at most {MAX_TOP_K} (the queries of a gear), got {top_k}")
+    if max_candidates is not None and max_candidates < 1:
+        raise ValueError(f"max_candidates must be at least 1 (or None: all), got {max_candidates}")
     if selection not in SELECTIONS:
         raise ValueError(f"selection must be one of {SELECTIONS}, got {selection!r}")
     if decoding not in DECODINGS:
@@ -72,7 +74,17 @@ class LearnedPlanner:
       selection config puts clear before everything);
     - ``"score"``: the network's own order (its highest-scoring chain), nothing checked.
 
-    The other candidates follow in the same order.
+    The other candidates follow in the same order (at most ``max_candidates`` in all, when given).
+
+    What the selection (and the beam) tests against is what the network reads: the OCC raster of
+    its input; for a network trained without it (``model.use_occ: false``: GoalStatus, the "w/o OCC"
+    ablations) the raster is never read after rasterising (the network sees it zeroed), and the
+    selection tests the network's *own* OCC head instead (thresholded at
+    :data:`~multipark.planner.selection.OCC_THRESHOLD`, as in camera mode). That head is a function
+    of the inputs the network was shown (PSD and target), supervised in training with the OCC
+    labels as every method's is (``loss.w_occ``), so the method selects on its own perception and
+    on nothing it was not shown; the start check against occupied cells (below) is skipped for it,
+    as in camera mode (a false positive of the head would block every plan).
 
     The candidates come from ``decoding``:
 
@@ -97,6 +109,8 @@ class LearnedPlanner:
             ONNX export on ONNX Runtime (:mod:`multipark.export.ort_model`; exported on first use
             into a cache folder, or ``checkpoint`` may name an export folder), with as many
             intra-op threads as torch has (``torch.get_num_threads()``).
+        max_candidates: keep at most this many candidates per scene, the selected path first
+            (``None``: all); Table II times every method at one candidate this way.
         perception_errors: test-time perception errors on the rasters (dropped and shifted
             obstacles, jittered slots, missing markings: :class:`~multipark.training.perception_noise.NoiseConfig`,
             e.g. ``multipark/configs/perception_errors.yaml``), drawn per scene from
@@ -111,8 +125,9 @@ class LearnedPlanner:
     def __init__(self, checkpoint: str | Path | None = None, top_k: int = 4, device: str = "cpu",
                  selection: str = "safety", selection_config: SelectionConfig = SelectionConfig(),
                  decoding: str = "auto", beam_config: BeamConfig = BeamConfig(),
-                 perception_errors: NoiseConfig | None = None, perception_seed: int = 0, runtime: str = "torch"):
-        check_planner_options(top_k, selection, decoding)
+                 perception_errors: NoiseConfig | None = None, perception_seed: int = 0, runtime: str = "torch",
+                 max_candidates: int | None = None):
+        check_planner_options(top_k, selection, decoding, max_candidates)
         path = Path(checkpoint) if checkpoint is not None else DEFAULT_CHECKPOINT
         loaded = load_runtime_model(path, device, runtime)
         if loaded.config.input_mode == "camera":
@@ -125,6 +140,9 @@ class LearnedPlanner:
         self.name = loaded.config.method
         self.checkpoint = path
         self.top_k = top_k
+        self.max_candidates = max_candidates
+        # the occupancy the selection and the beam test (class docstring): the input raster, or the OCC head
+        self.occ_source = "input" if loaded.config.use_occ else "head"
         self.device = torch.device(device)
         self.bev = bev_config_of(loaded.config)
         self.selection = selection
@@ -148,31 +166,49 @@ class LearnedPlanner:
             out = PerceptionNoise(self.perception_errors)(out, gen)
         return out
 
-    def _selector(self, feats: dict[str, torch.Tensor]) -> CandidateSelector:
-        """The safety ranking on the OCC raster of one scene's input."""
-        occ = feats["bev"][0, 0].cpu().numpy()
-        return CandidateSelector(occ, self.bev, self.vehicle, self.selection_config)
+    def selection_occ(self, feats: dict[str, torch.Tensor], occ_logits: torch.Tensor | None = None) -> np.ndarray:
+        """The ``(H, W)`` occupancy (values > 0.5 occupied) that one scene's candidates are tested against.
 
-    def _order(self, cands: list[Candidate], feats: dict[str, torch.Tensor]) -> list[Candidate]:
+        Args:
+            feats: the scene's :meth:`features`.
+            occ_logits: ``(H, W)`` the network's OCC head on them; needed, and only read, when
+                ``occ_source`` is ``"head"`` (a network without OCC input: class docstring).
+        """
+        if self.occ_source == "input":
+            return feats["bev"][0, 0].cpu().numpy()
+        if occ_logits is None:
+            raise ValueError("a network without OCC input selects on its own OCC head: occ_logits are needed")
+        return (torch.sigmoid(occ_logits.float()) >= OCC_THRESHOLD).float().cpu().numpy()
+
+    def _selector(self, feats: dict[str, torch.Tensor], occ_logits: torch.Tensor | None = None) -> CandidateSelector:
+        """The safety ranking of one scene on :meth:`selection_occ`."""
+        return CandidateSelector(self.selection_occ(feats, occ_logits), self.bev, self.vehicle, self.selection_config)
+
+    def _order(self, cands: list[Candidate], feats: dict[str, torch.Tensor],
+               occ_logits: torch.Tensor | None = None) -> list[Candidate]:
         """``cands`` (ego frame) in the order of ``self.selection``."""
         if self.selection == "score" or len(cands) < 2:
             return cands
-        order, _ = self._selector(feats).rank(cands, feats["target_pose"][0].cpu().numpy())
+        order, _ = self._selector(feats, occ_logits).rank(cands, feats["target_pose"][0].cpu().numpy())
         return [cands[i] for i in order]
 
+    @torch.no_grad()
     def candidates(self, feats: list[dict[str, torch.Tensor]]) -> list[list[Candidate]]:
         """Per scene, its non-empty candidates in the ego frame of its start, best first."""
         from multipark.model.paths import rollout_paths
 
         bev = torch.cat([f["bev"] for f in feats])
         target = torch.cat([f["target_pose"] for f in feats])
+        scene = self.model.encode(bev, target) if self.occ_source == "head" else None  # its OCC head, then decoding
+        heads = [None] * len(feats) if scene is None else list(scene["occ_logits"])
         if self.beam is not None:
-            out = self.beam.decode(bev, target, [self._selector(f) for f in feats])
+            out = self.beam.decode(bev, target, [self._selector(f, h) for f, h in zip(feats, heads)], scene=scene)
             if self.selection == "score":
                 out = [sorted(c, key=lambda x: -x.score) for c in out]
             return [[c for c in cands if c.path.segments] for cands in out]
-        out = self.model.generate(bev, target, top_k=self.top_k)
-        return [self._order([c for c in rollout_paths(out, b) if c.path.segments], f) for b, f in enumerate(feats)]
+        out = self.model.generate(bev, target, top_k=self.top_k, scene=scene)
+        return [self._order([c for c in rollout_paths(out, b) if c.path.segments], f, h)
+                for b, (f, h) in enumerate(zip(feats, heads))]
 
     def vehicle_problem(self, scene: Scene) -> str | None:
         """Why ``scene``'s vehicle is not the one the network was trained for, or ``None``."""
@@ -184,7 +220,8 @@ class LearnedPlanner:
         The scene's vehicle must be the one the network was trained for; the start must be a
         finite pose whose footprint lies inside the scene's bounds (:func:`~multipark.checks.pose_problem`).
         :meth:`plan_many` also refuses a start that overlaps an occupied cell of the OCC raster
-        the network sees (the car's own perception, not the scene's polygons).
+        the network sees (the car's own perception, not the scene's polygons); a network without
+        OCC input sees none, so its starts are not tested (class docstring).
         """
         return self.vehicle_problem(scene) or pose_problem(scene.start, scene.bounds, self.vehicle, "start")
 
@@ -197,7 +234,7 @@ class LearnedPlanner:
             why = self.refusal(scene)
             if why is None:
                 f = self.features(scene)
-                if start_overlaps(f["bev"][0, 0].cpu().numpy(), self.bev, self.vehicle):
+                if self.occ_source == "input" and start_overlaps(f["bev"][0, 0].cpu().numpy(), self.bev, self.vehicle):
                     why = "the start footprint overlaps occupied cells of the occupancy raster"
                 else:
                     todo.append(i)
@@ -206,7 +243,7 @@ class LearnedPlanner:
                 plans[i] = Plan(scene_id=scene.id, ok=False, error=why)
         for i, cands in zip(todo, self.candidates(feats) if feats else []):
             scene = scenes[i]
-            cands = [_to_world(np.asarray(scene.start, dtype=float), c) for c in cands]
+            cands = [_to_world(np.asarray(scene.start, dtype=float), c) for c in cands[:self.max_candidates]]
             if not cands:
                 plans[i] = Plan(scene_id=scene.id, ok=False, error="the model predicted no segment")
                 continue

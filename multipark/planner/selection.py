@@ -3,7 +3,10 @@
 The network proposes several candidate paths (multimodal chains, best model score first). The
 planner then picks one, seeing only what the network saw: the OCC raster of its input, in the
 ego frame of the planning start, and the target pose. No scene polygon is used here, so the
-same selection runs on perceived occupancy.
+same selection runs on perceived occupancy. A network that reads no OCC raster (camera mode;
+``model.use_occ: false``: GoalStatus and the "w/o OCC" ablations) is handed its own OCC head
+instead, thresholded at :data:`OCC_THRESHOLD` (:mod:`multipark.planner.learned`,
+:mod:`multipark.planner.camera_planner`).
 
 Safety is tested on that raster at every pose of the path densified to ``check_step`` (the 0.1 m
 of the collision metric, so no pose the metric checks is skipped: waypoints may be 0.5 m apart,
@@ -62,6 +65,7 @@ from multipark.plan import Candidate, Path
 from multipark.vehicle import Vehicle
 
 SELECTIONS = ("safety", "score")
+OCC_THRESHOLD = 0.5  # a network's own OCC head counts a cell occupied from sigmoid(logit) >= this
 MAX_YAW_STEP = 0.05  # [rad] yaw step of the densification, as the collision metric's (multipark.collision.exact.densify)
 
 
