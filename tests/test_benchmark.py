@@ -108,6 +108,10 @@ def test_benchmark_trains_plans_scores_writes_and_resumes(root, capsys):
     with (out / "tables" / "table_II.csv").open() as f:
         rows = {r["label"]: r for r in csv.DictReader(f)}
     assert float(rows["MultiPark"]["plan_ratio"]) == 1.0 and float(rows["OnlyReg"]["plan_median_ms"]) > 0
+    assert float(rows["MultiPark"]["one_plan_ratio"]) == 1.0 and float(rows["OnlyReg"]["one_network_median_ms"]) > 0
+    timing = yaml.safe_load((out / "timing" / "table_II.json").read_text())  # JSON is YAML
+    assert all(c <= 1 for r in timing["results"].values() for c in r["one"]["candidates"])  # one candidate each
+    assert max(timing["results"]["onlyreg"]["candidates"]) <= 1  # OnlyReg's default: one path
     assert "all and all again are one run" in (out / "tables" / "table_III.md").read_text()
     results = (out / "results.md").read_text()
     for text in ("## Command", "multipark benchmark --config", "## Machine", "CPU:", "torch ", "4 scenes (seed 5)",
@@ -135,6 +139,35 @@ def test_benchmark_trains_plans_scores_writes_and_resumes(root, capsys):
     assert {k for k in changed if k.startswith("runs/")} == set()
     assert "plans/mp/normal.json" in changed and "metrics/onlyreg/dlp.json" in changed
     assert "timing/table_II.json" in changed and "plans/expert/normal.json" not in changed
+
+
+def test_table_ii_reports_every_method_at_one_candidate_beside_its_default(tmp_path):
+    from types import SimpleNamespace
+
+    from multipark.benchmark.spec import load_spec
+    from multipark.benchmark.tables import build_timing_table
+    from multipark.benchmark.timing import ONE_CANDIDATE
+
+    spec = load_spec(write_spec(tmp_path, tiny_spec(tmp_path)))
+    runs = {n: SimpleNamespace(name=n) for n in ("onlyreg", "mp")}
+
+    def res(plan: float, net: float, cands: int) -> dict:
+        return {"plan_ms": [plan] * 3, "network_ms": [net] * 3, "candidates": [cands] * 3}
+
+    record = {"settings": {"warmup": 0, "top_k": 4, "one_candidate": ONE_CANDIDATE}, "scenes": ["a", "b", "c"],
+              "results": {"onlyreg": {**res(20, 10, 1), "one": res(20, 10, 1)},
+                          "mp": {**res(80, 40, 8), "one": res(24, 12, 1)}}}
+    table = build_timing_table(spec, runs, record, [])
+    rec = {r["label"]: r for r in table.blocks[0].records}
+    assert rec["MultiPark"]["candidates"] == 8 and rec["OnlyReg"]["candidates"] == 1
+    assert rec["OnlyReg"]["plan_ratio"] == 0.25 and rec["OnlyReg"]["one_plan_ratio"] == pytest.approx(20 / 24)
+    assert rec["OnlyReg"]["one_network_ratio"] == pytest.approx(10 / 12)
+    md = table.markdown()
+    assert "| Method | Candidates | Plan median (ms)" in md and "1 cand.: plan / MultiPark" in md
+    assert "| MultiPark | 8 | 80.0 |" in md and "| OnlyReg | 1 | 20.0 |" in md
+    old = {**record, "results": {k: {x: y for x, y in v.items() if x != "one"} for k, v in record["results"].items()}}
+    assert "| OnlyReg | 1 | 20.0 | 20.0 | 10.0 | 10.0 | 0.25× | 0.25× | – | – |" in build_timing_table(
+        spec, runs, old, []).markdown()  # a record without the one-candidate timings: "–"
 
 
 def test_missing_runs_leave_their_tables_pending(root, capsys):

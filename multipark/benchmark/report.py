@@ -172,10 +172,13 @@ def render(*, command: str, spec: BenchmarkSpec, runs: list[Run], layout: Layout
               f"fixed test suites seed {TEST_SEED} (never trained on)",
               "", "## Budget", ""] + _budget_lines(spec, runs, layout)
     p = spec.planner
-    decoding = (f"the paper's rollout, top_k {p.top_k} ({2 * p.top_k} candidates per scene)" if p.decoding == "rollout"
+    decoding = (f"the paper's rollout, top_k {p.top_k} (up to {2 * p.top_k} candidates per scene for the "
+                "segment-query methods with a score head; OnlyReg and the token and GRU decoders one path, "
+                "ParkingMLP its n_paths)" if p.decoding == "rollout"
                 else f"{p.decoding} decoding, top_k {p.top_k} ({2 * p.top_k} first-segment branches per scene)")
     lines += ["", f"Planning: the learned planners with {decoding}, "
-                  f"candidate selection {p.selection or 'as the planner defaults'}; the expert with "
+                  f"candidate selection {p.selection or 'as the planner defaults'}, each method on what it was "
+                  "shown (the OCC raster it reads; without OCC input, its own OCC head); the expert with "
                   f"{spec.expert.max_expansions} search expansions per scene (a {spec.expert.time_limit:g} s cap)."]
     lines += ["", "## Tables", ""]
     for t in tables.values():

@@ -72,13 +72,14 @@ def metrics_fresh(layout: Layout, spec: BenchmarkSpec, run: str, es: EvalSet) ->
     return obj is not None and _ids(obj.get("scenes")) == [s.id for s in es.scenes]
 
 
-def make_planner(spec: BenchmarkSpec, checkpoint: Path):
-    """The learned planner of a checkpoint with the spec's settings (``selection`` only when the spec names one)."""
+def make_planner(spec: BenchmarkSpec, checkpoint: Path, **changes):
+    """The learned planner of a checkpoint with the spec's settings (``selection`` only when the spec names one);
+    ``changes`` replace settings (:func:`~multipark.planner.factory.learned_planner` options)."""
     from multipark.planner.factory import learned_planner
 
     p = spec.planner
-    return learned_planner(checkpoint, top_k=p.top_k, decoding=p.decoding,
-                           **({} if p.selection is None else {"selection": p.selection}))
+    opts = dict(top_k=p.top_k, decoding=p.decoding, **({} if p.selection is None else {"selection": p.selection}))
+    return learned_planner(checkpoint, **{**opts, **changes})
 
 
 class Runner:

@@ -249,40 +249,80 @@ def build_metric_table(tid: str, spec: BenchmarkSpec, runs: dict[str, Run], stor
     return t
 
 
+def _timing_stats(r: dict) -> dict[str, tuple[float, float]]:
+    """Median and p95 of ``plan_ms`` and ``network_ms`` of one timing result."""
+    return {k: (float(np.median(r[k])), float(np.percentile(r[k], 95))) for k in ("plan_ms", "network_ms")}
+
+
+def _count_text(counts: list[int] | None) -> str:
+    """The candidates per plan of a timing result: their mean, to one decimal (an integer as an integer)."""
+    return "–" if not counts else f"{round(float(np.mean(counts)), 1):g}"
+
+
 def build_timing_table(spec: BenchmarkSpec, runs: dict[str, Run], record: dict | None,
                        pending: list[str]) -> Table:
-    """Table II from a timing record (``None``: pending for the reasons in ``pending``)."""
+    """Table II from a timing record (``None``: pending for the reasons in ``pending``).
+
+    Each method at its default settings (with how many candidates its plans held) and, beside
+    them, at one candidate (:data:`~multipark.benchmark.timing.ONE_CANDIDATE`), so that equal
+    candidate counts are compared too; ratios to the reference row in both.
+    """
     table_spec = spec.tables["II"]
     t = Table(id="II", title=TITLES["II"], notes=_shared_notes(table_spec.rows, runs))
     if record is None:
         t.missing = list(pending) or ["timing not measured yet"]
         return t
-    stats = {}
+    stats, ones, counts = {}, {}, {}
     for label, name in table_spec.rows.items():
         r = record["results"][runs[name].name]
-        stats[label] = {k: (float(np.median(r[k])), float(np.percentile(r[k], 95))) for k in ("plan_ms", "network_ms")}
-    ref = stats.get(table_spec.reference) if table_spec.reference else None
-    header = ["Method", "Plan median (ms)", "Plan p95 (ms)", "Network median (ms)", "Network p95 (ms)"]
+        stats[label] = _timing_stats(r)
+        ones[label] = _timing_stats(r["one"]) if "one" in r else None
+        counts[label] = r.get("candidates")
+    ref_label = table_spec.reference
+    ref, ref_one = (stats.get(ref_label), ones.get(ref_label)) if ref_label else (None, None)
+    header = ["Method", "Candidates", "Plan median (ms)", "Plan p95 (ms)", "Network median (ms)", "Network p95 (ms)"]
     if ref:
-        header += [f"Plan / {table_spec.reference}", f"Network / {table_spec.reference}"]
+        header += [f"Plan / {ref_label}", f"Network / {ref_label}"]
+    header += ["1 cand.: plan median (ms)", "1 cand.: network median (ms)"]
+    if ref_one:
+        header += [f"1 cand.: plan / {ref_label}", f"1 cand.: network / {ref_label}"]
     rows, records = [], []
     for label, st in stats.items():
         (pm, pp), (nm, npc) = st["plan_ms"], st["network_ms"]
-        cells = [label, f"{pm:.1f}", f"{pp:.1f}", f"{nm:.1f}", f"{npc:.1f}"]
-        rec = {"label": label, "run": runs[table_spec.rows[label]].name, "plan_median_ms": pm, "plan_p95_ms": pp,
-               "network_median_ms": nm, "network_p95_ms": npc}
+        cells = [label, _count_text(counts[label]), f"{pm:.1f}", f"{pp:.1f}", f"{nm:.1f}", f"{npc:.1f}"]
+        rec = {"label": label, "run": runs[table_spec.rows[label]].name,
+               "candidates": None if not counts[label] else float(np.mean(counts[label])),
+               "plan_median_ms": pm, "plan_p95_ms": pp, "network_median_ms": nm, "network_p95_ms": npc}
         if ref:
             rec["plan_ratio"], rec["network_ratio"] = pm / ref["plan_ms"][0], nm / ref["network_ms"][0]
             cells += [f"{rec['plan_ratio']:.2f}×", f"{rec['network_ratio']:.2f}×"]
+        one = ones[label]
+        (opm, opp), (onm, onp) = (one["plan_ms"], one["network_ms"]) if one else ((None, None), (None, None))
+        rec.update({"one_plan_median_ms": opm, "one_plan_p95_ms": opp, "one_network_median_ms": onm,
+                    "one_network_p95_ms": onp})
+        cells += ["–" if opm is None else f"{opm:.1f}", "–" if onm is None else f"{onm:.1f}"]
+        if ref_one:
+            rec["one_plan_ratio"] = None if opm is None else opm / ref_one["plan_ms"][0]
+            rec["one_network_ratio"] = None if onm is None else onm / ref_one["network_ms"][0]
+            cells += ["–" if v is None else f"{v:.2f}×" for v in (rec["one_plan_ratio"], rec["one_network_ratio"])]
         rows.append(cells)
         records.append(rec)
     n = len(record["scenes"])
+    settings = record["settings"]
     t.blocks.append(Block(subtitle=f"{scenes_text(n)} (the first {spec.timing.scenes} of each fixed suite), "
-                                   f"{record['settings']['warmup']} warm-up plans per model, "
-                                   f"{2 * record['settings']['top_k']} candidates per scene",
+                                   f"{settings['warmup']} warm-up plans per model and setting; default: top_k "
+                                   f"{settings['top_k']}, {settings.get('decoding', 'rollout')} decoding",
                           header=header, rows=rows, records=records))
     t.notes.append("Plan: the whole `LearnedPlanner.plan` per scene (rasterise, network and everything after it); "
                    "network: `generate` alone on rasters built beforehand. Ratios are of the medians.")
+    t.notes.append("Candidates: the paths a plan held at the default settings, mean per scene (MultiPark decodes "
+                   "2·top_k chains and ranks them by safety; OnlyReg, ParkingE2E, TransParking and TransFuser one "
+                   "path; ParkingMLP its n_paths). 1 cand.: every method at one candidate, the rollout at top_k 1 "
+                   "with the network's best chain kept (selection by score, max_candidates 1): MultiPark then "
+                   "decodes its two chains, one per first gear, as OnlyReg does, and returns the better one. "
+                   "A waypoint method's `generate` (ParkingE2E, TransParking), and so both of its columns, includes "
+                   "the curvature-limited fit that turns its points into drivable gear segments "
+                   "(`multipark/model/baselines/path_fit.py`).")
     return t
 
 

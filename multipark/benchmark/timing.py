@@ -2,9 +2,17 @@
 
 All models are timed in one process, one after another, on the same scenes: per scene the
 whole ``plan`` (rasterise, network and everything after it) and the network alone
-(``generate`` on features built beforehand). The measurements are kept in
-``OUT/timing/table_II.json`` and redone only when a checkpoint is newer than them, or the
-models, the scenes or the planner settings changed.
+(``generate`` on features built beforehand), twice:
+
+- with the spec's planner settings, each method's default: MultiPark decodes ``2 · top_k``
+  candidates (8 by default) and ranks them, OnlyReg, ParkingE2E, TransParking and TransFuser
+  one path, ParkingMLP its ``n_paths``; how many each plan held is recorded (``candidates``);
+- at one candidate for every method (:data:`ONE_CANDIDATE`): the rollout at ``top_k`` 1, the
+  network's best chain kept (``selection: score``, ``max_candidates`` 1), so MultiPark decodes
+  its two chains, one per first gear, as OnlyReg does, and returns the better one.
+
+The measurements are kept in ``OUT/timing/table_II.json`` and redone only when a checkpoint is
+newer than them, or the models, the scenes or the planner settings changed.
 """
 
 from __future__ import annotations
@@ -22,21 +30,24 @@ from multipark.io.atomic import read_json, write_json_atomic
 from multipark.io.errors import InputError
 from multipark.scenes.model import Scene
 
+ONE_CANDIDATE = {"top_k": 1, "selection": "score", "decoding": "rollout", "max_candidates": 1}  # equal counts
+
 
 def _ms(t0: float) -> float:
     return (time.perf_counter() - t0) * 1000.0
 
 
-def time_planner(planner, scenes: list[Scene], warmup: int) -> dict[str, list[float]]:
+def time_planner(planner, scenes: list[Scene], warmup: int) -> dict[str, list]:
     """Per-scene milliseconds of a :class:`~multipark.planner.learned.LearnedPlanner`'s ``plan`` and of its
-    network alone."""
+    network alone, and the candidates each plan held (its path and the others; 0 without a plan)."""
     for s in scenes[:warmup]:
         planner.plan(s)
-    plan_ms = []
+    plan_ms, counts = [], []
     for s in scenes:
         t0 = time.perf_counter()
-        planner.plan(s)
+        plan = planner.plan(s)
         plan_ms.append(_ms(t0))
+        counts.append(1 + len(plan.candidates) if plan.ok else 0)
     feats = [planner.features(s) for s in scenes]  # rasters built before timing the network
     net_ms = []
     with torch.no_grad():
@@ -44,11 +55,12 @@ def time_planner(planner, scenes: list[Scene], warmup: int) -> dict[str, list[fl
             t0 = time.perf_counter()
             planner.model.generate(f["bev"], f["target_pose"], top_k=planner.top_k)
             net_ms.append(_ms(t0))
-    return {"plan_ms": plan_ms, "network_ms": net_ms}
+    return {"plan_ms": plan_ms, "network_ms": net_ms, "candidates": counts}
 
 
 def _settings(spec: BenchmarkSpec) -> dict:
-    return {"threads": 1, "batch": 1, "warmup": spec.timing.warmup, **plan_settings(spec, "learned")}
+    return {"threads": 1, "batch": 1, "warmup": spec.timing.warmup, **plan_settings(spec, "learned"),
+            "one_candidate": ONE_CANDIDATE}
 
 
 def timing_fresh(path: Path, spec: BenchmarkSpec, checkpoints: dict[str, Path], scenes: list[Scene]) -> bool:
@@ -65,13 +77,15 @@ def timing_fresh(path: Path, spec: BenchmarkSpec, checkpoints: dict[str, Path], 
 
 def measure(path: Path, spec: BenchmarkSpec, checkpoints: dict[str, Path], scenes: list[Scene],
             progress: bool = True) -> dict:
-    """Time every checkpoint (run name -> path) on ``scenes`` with one torch thread; write and return the record."""
+    """Time every checkpoint (run name -> path) on ``scenes`` with one torch thread, with the spec's settings and
+    at one candidate (``results[name]["one"]``); write and return the record."""
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
         results = {}
         for name, ckpt in tqdm(checkpoints.items(), desc="time (Table II)", unit="model", disable=not progress):
             results[name] = time_planner(make_planner(spec, ckpt), scenes, spec.timing.warmup)
+            results[name]["one"] = time_planner(make_planner(spec, ckpt, **ONE_CANDIDATE), scenes, spec.timing.warmup)
     finally:
         torch.set_num_threads(threads)
     record = {"settings": _settings(spec), "scenes": [s.id for s in scenes],
