@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from multipark.data.chunks import chunk_to_poses, resample_segment, segment_to_chunk
+from multipark.data.chunks import chunk_to_poses, chunks_to_poses, resample_segment, segment_to_chunk
 from multipark.geometry import exact_arc, integrate_chunk
 
 
@@ -36,3 +36,16 @@ def test_chunk_to_poses_is_dense():
     steps = np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1)
     assert steps.max() <= 0.25 + 1e-9 and len(p) == 5 * 4 + 1
     assert p[-1, 0] < 0  # drove backward
+
+
+def test_chunks_integrated_together_are_the_same_numbers_as_one_by_one():
+    rng = np.random.default_rng(0)
+    n = 200
+    start = rng.normal(size=(n, 3)) * [3.0, 3.0, 3.0]
+    ds, kappa, gear = rng.uniform(0.02, 1.25, n), rng.normal(size=(n, 16)) * 0.2, rng.choice([-1, 1], n)
+    poses, sizes = chunks_to_poses(start, ds, kappa, gear, max_step=0.25)
+    assert poses.shape == (n, sizes.max(), 3) and len(np.unique(sizes)) > 3
+    for i in range(n):
+        assert np.array_equal(poses[i, : sizes[i]], chunk_to_poses(start[i], ds[i], kappa[i], gear[i], max_step=0.25))
+    empty, none = chunks_to_poses(np.zeros((0, 3)), np.zeros(0), np.zeros((0, 16)), np.zeros(0))
+    assert empty.shape[0] == 0 and none.shape == (0,)

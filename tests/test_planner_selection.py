@@ -8,7 +8,8 @@ import shapely
 from multipark.bev.config import BEVConfig
 from multipark.bev.grid import Grid
 from multipark.bev.raster import fill_polygons
-from multipark.collision.grid import CellFootprintChecker, centre_fill_reach
+from multipark.collision.grid import CellFootprintChecker, centre_distance, centre_fill_reach
+from multipark.data.chunks import chunks_to_poses
 from multipark.plan import Candidate, Path, Segment
 from multipark.planner.selection import CandidateSelector, SelectionConfig, densify_segments
 from multipark.vehicle import DEFAULT_VEHICLE
@@ -149,8 +150,32 @@ def test_the_cell_test_is_exact_against_the_cells_as_squares():
     want = np.zeros(len(poses), dtype=bool)
     want[squares.query(shapely.polygons(np.stack([x, y], axis=-1)), predicate="intersects")[0]] = True
     assert 200 < want.sum() < 1300
-    for block in (1, 4):
-        assert np.array_equal(CellFootprintChecker(occ, grid, DEFAULT_VEHICLE, margin, block=block).hits(poses), want)
+    for block, discs in ((1, 0), (4, 0), (4, 3), (1, 2)):
+        checker = CellFootprintChecker(occ, grid, DEFAULT_VEHICLE, margin, block=block, discs=discs)
+        assert np.array_equal(checker.hits(poses), want)
+
+
+def test_the_distance_pre_test_changes_no_answer_and_clears_most_poses_away_from_obstacles():
+    rng = np.random.default_rng(3)
+    grid = Grid.ego(BEV, np.zeros(3))
+    occ = rng.random(grid.shape) < 0.001
+    occ[90:95, 30:130] = True  # a wall across the raster
+    n = 40000  # some poses off the raster, some at its edge
+    poses = np.column_stack([rng.uniform(-24.0, 24.0, n), rng.uniform(-20.0, 20.0, n), rng.uniform(-np.pi, np.pi, n)])
+    dist = centre_distance(occ, BEV.resolution)
+    for margin in (0.0, 0.2):
+        want = CellFootprintChecker(occ, grid, DEFAULT_VEHICLE, margin).hits(poses)
+        assert 0.1 < want.mean() < 0.6
+        for discs in (1, 2, 3, 5):
+            checker = CellFootprintChecker(occ, grid, DEFAULT_VEHICLE, margin, block=4, discs=discs,
+                                           distance=dist if discs == 3 else None)
+            assert np.array_equal(checker.hits(poses), want)
+        near, sure = checker._disc_tests(poses)
+        assert not (~near & want).any() and (~near).mean() > 0.5 * (1.0 - want.mean())
+        assert want[sure].all() and sure.mean() > 0.2 * want.mean()  # a sure hit is a hit
+    free = CellFootprintChecker(np.zeros(grid.shape, dtype=bool), grid, DEFAULT_VEHICLE, discs=3)
+    assert not free.hits(poses).any()
+    assert np.isinf(centre_distance(np.zeros((3, 4), dtype=bool), 0.2)).all()
 
 
 def test_poses_are_checked_between_waypoints_half_a_metre_apart():
@@ -188,3 +213,51 @@ def test_densified_segments_match_the_collision_metric():
         got = dense[owner == k]
         assert len(got) == len(ref)
         assert np.allclose(np.sort(got, axis=0), np.sort(ref, axis=0))
+
+
+def _random_segments(rng, n: int) -> list[np.ndarray]:
+    start = np.column_stack([rng.uniform(-15.0, 15.0, n), rng.uniform(-12.0, 12.0, n), rng.uniform(-3.0, 3.0, n)])
+    poses, sizes = chunks_to_poses(start, rng.uniform(0.02, 0.6, n), rng.normal(size=(n, 16)) * 0.2,
+                                   rng.choice([-1, 1], n))
+    return [poses[i, : sizes[i]] for i in range(n)] + [start[:1]]  # and a single pose
+
+
+def test_segments_are_tested_as_every_densified_pose_is_with_the_plain_cell_test():
+    """The pre-tests (clear far from obstacles, a sure hit deep inside one) change no segment's answer."""
+    rng = np.random.default_rng(4)
+    grid = Grid.ego(BEV, np.zeros(3))
+    unsafe = 0
+    for _ in range(6):
+        occ = rng.random(grid.shape) < 0.001
+        i, j = rng.integers(0, 190), rng.integers(0, 130)
+        occ[i : i + 8, j : j + 30] = True
+        sel = CandidateSelector(occ.astype(np.float32), BEV, DEFAULT_VEHICLE)
+        segs = _random_segments(rng, 150)
+        dense, owner = densify_segments(segs, 0.1)
+        for clear in (False, True):
+            plain = CellFootprintChecker(occ, grid, DEFAULT_VEHICLE, sel.reach if clear else 0.0)
+            want = np.ones(len(segs), dtype=bool)
+            want[owner[plain.hits(dense)]] = False
+            assert np.array_equal(sel.segments_safe(segs, clear), want)
+            checker = sel._tests[clear]
+            assert np.array_equal(checker.any_hits(dense, owner, len(segs)), ~want)
+            unsafe += int((~want).sum())
+    assert 100 < unsafe < 0.9 * 2 * 6 * 151
+
+
+def test_batched_reports_match_one_by_one_and_shared_segments_count_once():
+    rng = np.random.default_rng(5)
+    occ = _occ_with_box(3.0, 4.0, -3.0, 3.0)
+    sel = CandidateSelector(occ, BEV, DEFAULT_VEHICLE)
+    segs = [Segment(1, s) for s in _random_segments(rng, 12)]
+    paths = [Path([segs[0], segs[k]]) for k in range(1, 8)] + [Path([segs[k]]) for k in range(8, 12)]  # segs[0] shared
+    cands = [Candidate(float(-k), p) for k, p in enumerate(paths)]
+    target = np.array([8.0, 1.0, 0.2])
+    safe = sel.paths_safe(paths)
+    assert list(safe) == [sel.path_safe(Path([Segment(s.gear, s.poses.copy()) for s in p.segments])) for p in paths]
+    clear = sel.paths_safe(paths, clear=True) & safe
+    for got, c, s, k in zip(sel.reports(cands, target, safe, clear), cands, safe, clear):
+        assert got == sel.report(c, target, s, k)
+    ends = np.array([p.final_pose() for p in paths])
+    assert list(sel.misses(ends, target)) == [sel.miss(e, target) for e in ends]
+    assert np.isinf(sel.clearances([Path([])]))[0]

@@ -175,12 +175,13 @@ def cover_polygons(grid: Grid, polygons: Sequence[np.ndarray], local: bool = Fal
 
 
 # ---------------------------------------------------------------------------- distance fields
-def signed_distance(occupied: np.ndarray, resolution: float) -> np.ndarray:
+def signed_distance(occupied: np.ndarray, resolution: float, outside: np.ndarray | None = None) -> np.ndarray:
     """Euclidean signed distance field of an occupancy raster.
 
     Args:
         occupied: ``(H, W)`` bool (or 0/1) occupancy.
         resolution: cell side [m].
+        outside: ``distance_transform_edt(~occupied)`` (cells) when the caller has it.
 
     Returns:
         ``(H, W)`` float32 [m]: ``+(d_out - 0.5) * resolution`` in free cells, where ``d_out``
@@ -194,7 +195,7 @@ def signed_distance(occupied: np.ndarray, resolution: float) -> np.ndarray:
         return np.full(occ.shape, diagonal, dtype=np.float32)
     if occ.all():
         return np.full(occ.shape, -diagonal, dtype=np.float32)
-    outside = distance_transform_edt(~occ)
+    outside = distance_transform_edt(~occ) if outside is None else outside
     # The free cell nearest to an occupied cell always touches an occupied cell, so the
     # inside pass may treat far free cells as foreground: the transform is much faster when
     # few cells are background.

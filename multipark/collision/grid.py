@@ -31,6 +31,7 @@ about 1.5 cells plus ``margin``. With ``out_of_bounds_is_collision`` a pose whos
 from __future__ import annotations
 
 import numpy as np
+from scipy.ndimage import distance_transform_edt
 
 from multipark.bev.grid import Grid
 from multipark.bev.raster import bilinear_pixels, signed_distance, touch_polygons
@@ -87,6 +88,21 @@ def footprint_cover(vehicle: Vehicle, reach: float) -> tuple[np.ndarray, np.ndar
     return np.concatenate(points), np.concatenate(depth)
 
 
+DISC_SLACK = 1e-6  # [m] by which the distance pre-test of CellFootprintChecker must clear a pose
+
+
+def centre_distance(occupied: np.ndarray, resolution: float, outside: np.ndarray | None = None) -> np.ndarray:
+    """``(H, W)`` distance [m] from each cell centre to the nearest occupied cell's centre (0 on occupied cells).
+
+    Without any occupied cell, infinite everywhere. ``outside``: ``distance_transform_edt(~occupied)``
+    (cells) when the caller has it.
+    """
+    occ = np.asarray(occupied).astype(bool)
+    if not occ.any():
+        return np.full(occ.shape, np.inf)
+    return (distance_transform_edt(~occ) if outside is None else outside) * float(resolution)
+
+
 def centre_fill_reach(resolution: float) -> float:
     """How far [m] an obstacle may reach past its occupied cells on a centre-filled raster.
 
@@ -116,10 +132,23 @@ class CellFootprintChecker:
     occupied when any of its cells is), which needs fewer rows per pose; only the poses that meet
     an occupied block are tested cell by cell. A pose that misses every occupied block misses
     every occupied cell, so the answer is the same, faster where most poses are far from obstacles.
+
+    With ``discs > 0`` a cheaper test runs before that: the grown footprint is covered by
+    ``discs`` equal discs along its long axis (each the circumcircle of its share of the
+    rectangle, radius ``ρ``), and a pose misses every occupied square when each disc centre
+    ``c`` is farther than ``ρ`` from them. That distance is bounded below by the raster's
+    distance field ``D`` (from each cell centre to the nearest occupied cell's centre) at the
+    cell centre ``p`` nearest to ``c``: ``|c − S| ≥ D(p) − r·√2/2 − |c − p|`` for every occupied
+    square ``S`` (``r`` the cell side; ``r·√2/2`` from a centre to its square's corners). Only
+    the poses this bound does not clear, by a margin of :data:`DISC_SLACK`, go on to the tests
+    above, so the answer is again the same. The same look-up bounds the distance from above,
+    ``D(p) + |c − p|``: below the radius of the largest disc about ``c`` inside the footprint, an
+    occupied centre lies inside it, a sure hit (:meth:`any_hits` uses it to skip the exact test
+    of the other poses of a group that already hits).
     """
 
     def __init__(self, occupied: np.ndarray, grid: Grid, vehicle: Vehicle, margin: float = 0.0,
-                 block: int = 1):
+                 block: int = 1, discs: int = 0, distance: np.ndarray | None = None):
         """
         Args:
             occupied: ``(H, W)`` bool occupancy on ``grid``.
@@ -127,6 +156,9 @@ class CellFootprintChecker:
             vehicle: whose footprint is checked.
             margin: how far [m] the footprint is grown on every side, >= 0.
             block: cells per side of the coarse pre-test's blocks; 1: none.
+            discs: discs of the distance pre-test's footprint cover; 0: none.
+            distance: ``(H, W)`` the distance field ``D`` [m] of that pre-test
+                (:func:`centre_distance`) when the caller has it; computed otherwise.
         """
         occ = np.asarray(occupied).astype(bool)
         if tuple(occ.shape) != grid.shape:
@@ -162,6 +194,22 @@ class CellFootprintChecker:
                 coarse = Grid(grid.frame, grid.x_min, grid.x_min + wb * side, grid.y_min, grid.y_min + hb * side,
                               side, "xy")
             self._coarse = CellFootprintChecker(blocks, coarse, vehicle, margin)
+        self._discs = None  # the distance pre-test: body-frame disc centres (k, 2), clear and sure-hit bounds, D
+        if discs > 0 and self.any:
+            half = self._half * grid.resolution  # [m]
+            axis = int(np.argmax(half))
+            t = half[axis] * ((2.0 * np.arange(discs) + 1.0) / discs - 1.0)
+            centres = np.tile(self._centre, (discs, 1))
+            centres[:, axis] += t
+            radius = float(np.hypot(half[axis] / discs, half[1 - axis]))
+            dist = centre_distance(occ, grid.resolution) if distance is None else np.asarray(distance, dtype=float)
+            if dist.shape != occ.shape:
+                raise ValueError(f"centre distance is {dist.shape}, the occupancy {occ.shape}")
+            # clear when D(p) - |c - p| > this: the radius, a centre's reach to its square's corners, the slack
+            reach = radius + grid.resolution * np.sqrt(0.5) + DISC_SLACK
+            # a sure hit when D(p) + |c - p| < this: the largest disc about c inside the footprint, less the slack
+            inner = np.minimum(half[1 - axis], half[axis] - np.abs(t)) - DISC_SLACK
+            self._discs = (centres, reach, inner, dist)
 
     def hits(self, poses) -> np.ndarray:
         """Whether the grown footprint at each grid-frame pose meets an occupied cell.
@@ -177,12 +225,60 @@ class CellFootprintChecker:
         p = p.reshape(-1, 3)
         if not self.any or len(p) == 0:
             return np.zeros(shape, dtype=bool)
-        if self._coarse is None:
-            return self._hits(p).reshape(shape)
-        out = self._coarse._hits(p)
-        near = np.flatnonzero(out)
+        out = np.zeros(len(p), dtype=bool)
+        near = np.arange(len(p)) if self._discs is None else np.flatnonzero(self._near_discs(p))
+        if self._coarse is not None:
+            near = near[self._coarse._hits(p[near])]
         out[near] = self._hits(p[near])
         return out.reshape(shape)
+
+    def any_hits(self, poses: np.ndarray, group: np.ndarray, n: int) -> np.ndarray:
+        """Whether any pose of each of ``n`` groups hits: :meth:`hits`, reduced per group.
+
+        With the distance pre-test, a pose whose nearest occupied cell centre is surely inside
+        the footprint (an inner disc's radius past the distance field's upper bound
+        ``D(p) + |c − p|``) hits for certain; the other poses of its group need no exact test.
+
+        Args:
+            poses: ``(N, 3)`` grid-frame poses.
+            group: ``(N,)`` the group of each pose, in ``[0, n)``.
+
+        Returns:
+            ``(n,)`` bool.
+        """
+        p = np.asarray(poses, dtype=float).reshape(-1, 3)
+        group = np.asarray(group, dtype=np.int64).reshape(-1)
+        out = np.zeros(n, dtype=bool)
+        if not self.any or len(p) == 0:
+            return out
+        if self._discs is None:
+            out[group[self.hits(p)]] = True
+            return out
+        near, sure = self._disc_tests(p)
+        out[group[sure]] = True
+        near = np.flatnonzero(near & ~out[group])
+        if self._coarse is not None:
+            near = near[self._coarse._hits(p[near])]
+        out[group[near[self._hits(p[near])]]] = True
+        return out
+
+    def _near_discs(self, p: np.ndarray) -> np.ndarray:
+        """Whether the distance pre-test (class docstring) leaves each of ``(N, 3)`` poses uncleared → ``(N,)``."""
+        return self._disc_tests(p)[0]
+
+    def _disc_tests(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The distance pre-test at ``(N, 3)`` poses: ``(N,)`` not cleared, ``(N,)`` a sure hit (:meth:`any_hits`)."""
+        centres, reach, inner, dist = self._discs
+        c, s = np.cos(p[:, 2:3]), np.sin(p[:, 2:3])
+        x = p[:, 0:1] + c * centres[:, 0] - s * centres[:, 1]  # (N, k)
+        y = p[:, 1:2] + s * centres[:, 0] + c * centres[:, 1]
+        ij = self.grid.local_to_pixel(np.stack([x, y], axis=-1))  # (N, k, 2)
+        h, w = self.shape
+        i = np.clip(np.round(ij[..., 0]), 0, h - 1)
+        j = np.clip(np.round(ij[..., 1]), 0, w - 1)
+        off = np.hypot(ij[..., 0] - i, ij[..., 1] - j) * self.grid.resolution
+        d = dist[i.astype(np.int64), j.astype(np.int64)]
+        return ~(d - off > reach).all(axis=1), (d + off < inner).any(axis=1)
 
     def _hits(self, p: np.ndarray) -> np.ndarray:
         """:meth:`hits` of ``(N, 3)`` poses on this raster alone."""

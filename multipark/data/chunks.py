@@ -70,3 +70,34 @@ def chunk_to_poses(start: np.ndarray, ds: float, kappa: np.ndarray, gear: int, m
     poses = integrate_chunk(start, ds / m, np.repeat(np.asarray(kappa, dtype=float), m), gear)
     poses[:, 2] = wrap_angle(poses[:, 2])
     return poses
+
+
+def chunks_to_poses(start: np.ndarray, ds: np.ndarray, kappa: np.ndarray, gear: np.ndarray,
+                    max_step: float = 0.25) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`chunk_to_poses` of ``n`` chunks at once, as one padded array.
+
+    Chunk ``i`` is split into ``m_i`` sub-steps per piece as :func:`chunk_to_poses` splits it;
+    its pieces are integrated in the same order, so its poses are the same numbers.
+
+    Args:
+        start: ``(n, 3)`` start poses.
+        ds: ``(n,)`` piece lengths.
+        kappa: ``(n, Np)`` curvatures.
+        gear: ``(n,)`` +1 or -1.
+
+    Returns:
+        ``poses`` ``(n, Np * M + 1, 3)`` (``M`` the largest ``m_i``; yaw wrapped), whose first
+        ``sizes[i]`` rows are chunk ``i``'s (the rest, padding, run on straight), and ``sizes``
+        ``(n,)`` = ``Np * m_i + 1``.
+    """
+    start = np.asarray(start, dtype=float).reshape(-1, 3)
+    ds = np.asarray(ds, dtype=float).reshape(-1)
+    kappa = np.asarray(kappa, dtype=float)
+    n_p = kappa.shape[-1]
+    kappa = kappa.reshape(len(ds), n_p)
+    m = np.maximum(1, np.ceil(ds / max_step - 1e-9)).astype(np.int64)  # sub-steps per piece
+    piece = np.arange(n_p * int(m.max(initial=1)))[None, :] // m[:, None]  # (n, Np * M) piece of each sub-step
+    sub = np.where(piece < n_p, np.take_along_axis(kappa, np.minimum(piece, n_p - 1), axis=1), 0.0)
+    poses = integrate_chunk(start, ds / m, sub, np.broadcast_to(np.asarray(gear), ds.shape))
+    poses[..., 2] = wrap_angle(poses[..., 2])
+    return poses, n_p * m + 1

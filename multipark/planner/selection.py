@@ -11,7 +11,8 @@ instead, thresholded at :data:`OCC_THRESHOLD` (:mod:`multipark.planner.learned`,
 Safety is tested on that raster at every pose of the path densified to ``check_step`` (the 0.1 m
 of the collision metric, so no pose the metric checks is skipped: waypoints may be 0.5 m apart,
 and a turning nose sweeps a cell between two of them), exactly, with the footprint rectangle
-against the occupied cells taken as whole squares (:class:`multipark.collision.grid.CellFootprintChecker`).
+against the occupied cells taken as whole squares (:class:`multipark.collision.grid.CellFootprintChecker`;
+its distance pre-tests only decide the poses whose answer they prove).
 Two tests, one inside the other:
 
 - **safe**: the footprint, grown by ``min_clearance``, meets no occupied square. A contact with
@@ -54,11 +55,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.ndimage import distance_transform_edt
 
 from multipark.bev.config import BEVConfig
 from multipark.bev.grid import Grid
 from multipark.bev.raster import bilinear_pixels, signed_distance
-from multipark.collision.grid import CellFootprintChecker, centre_fill_reach, footprint_cover
+from multipark.collision.grid import CellFootprintChecker, centre_distance, centre_fill_reach, footprint_cover
 from multipark.geometry.se2 import relative, wrap_angle
 from multipark.metrics.scene_metrics import DENSIFY_STEP
 from multipark.plan import Candidate, Path
@@ -66,6 +68,7 @@ from multipark.vehicle import Vehicle
 
 SELECTIONS = ("safety", "score")
 OCC_THRESHOLD = 0.5  # a network's own OCC head counts a cell occupied from sigmoid(logit) >= this
+CHECK_DISCS = 3  # discs of the footprint checkers' distance pre-test (CellFootprintChecker)
 MAX_YAW_STEP = 0.05  # [rad] yaw step of the densification, as the collision metric's (multipark.collision.exact.densify)
 
 
@@ -85,6 +88,23 @@ def densify_segments(segments: Sequence[np.ndarray], step: float,
     """
     poses = np.concatenate([np.asarray(s, dtype=float).reshape(-1, 3) for s in segments])
     sizes = np.array([len(np.asarray(s).reshape(-1, 3)) for s in segments], dtype=np.int64)
+    return densify_packed(poses, sizes, step, max_yaw_step)
+
+
+def densify_packed(poses: np.ndarray, sizes: np.ndarray, step: float,
+                   max_yaw_step: float = MAX_YAW_STEP) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`densify_segments` of segments given packed: their poses one after the other.
+
+    Args:
+        poses: ``(sum(sizes), 3)`` the poses of segment 0, then of segment 1, …
+        sizes: ``(K,)`` poses per segment.
+        step: largest distance between consecutive poses [m].
+
+    Returns:
+        ``(M, 3)`` poses and ``(M,)`` the index of the segment each belongs to.
+    """
+    poses = np.asarray(poses, dtype=float).reshape(-1, 3)
+    sizes = np.asarray(sizes, dtype=np.int64).reshape(-1)
     owner = np.repeat(np.arange(len(sizes)), sizes)
     last = np.cumsum(sizes) - 1  # each segment's final pose, kept as it is
     first = np.ones(len(poses), dtype=bool)  # an interval starts at every pose but a segment's last
@@ -103,6 +123,26 @@ def densify_segments(segments: Sequence[np.ndarray], step: float,
     out = np.concatenate([inner, poses[ends]])
     own = np.concatenate([owner[k[idx]], owner[ends]])
     return out, own
+
+
+def distinct_segments(paths: Sequence[Path]) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
+    """The distinct segments of ``paths``, a :class:`~multipark.plan.Segment` object that several hold counted once.
+
+    Returns:
+        the ``(N_k, 3)`` poses of each distinct segment, and for every (path, segment) pair, in
+        order, ``(P,)`` the path's index and ``(P,)`` the distinct segment's index.
+    """
+    index: dict[int, int] = {}
+    poses: list[np.ndarray] = []
+    path_of, seg_of = [], []
+    for i, path in enumerate(paths):
+        for seg in path.segments:
+            j = index.setdefault(id(seg), len(poses))
+            if j == len(poses):
+                poses.append(np.asarray(seg.poses, dtype=float).reshape(-1, 3))
+            path_of.append(i)
+            seg_of.append(j)
+    return poses, np.array(path_of, dtype=np.int64), np.array(seg_of, dtype=np.int64)
 
 
 @dataclass(frozen=True)
@@ -149,9 +189,13 @@ class CandidateSelector:
         occupied = np.asarray(occ) > 0.5
         self.reach = centre_fill_reach(bev.resolution) if config.obstacle_reach is None else float(config.obstacle_reach)
         margin = float(config.min_clearance)
-        self._tests = {False: CellFootprintChecker(occupied, self.grid, vehicle, margin, block=4),
-                       True: CellFootprintChecker(occupied, self.grid, vehicle, margin + self.reach, block=4)}
-        self.esdf = signed_distance(occupied, bev.resolution)
+        outside = distance_transform_edt(~occupied)  # [cells] to the nearest occupied centre, for both fields
+        dist = centre_distance(occupied, bev.resolution, outside)  # the checkers' distance pre-test, shared
+        self._tests = {clear: CellFootprintChecker(occupied, self.grid, vehicle,
+                                                   margin + (self.reach if clear else 0.0), discs=CHECK_DISCS,
+                                                   distance=dist)
+                       for clear in (False, True)}
+        self.esdf = signed_distance(occupied, bev.resolution, outside)
         self.samples, self.depth = footprint_cover(vehicle, 0.25 * bev.resolution)
         self.wheelbase = float(vehicle.wheelbase)
         self.config = config
@@ -176,43 +220,88 @@ class CandidateSelector:
         """
         if len(segments) == 0:
             return np.zeros(0, dtype=bool)
-        dense, owner = densify_segments(segments, self.config.check_step)
-        hit = np.zeros(len(segments), dtype=bool)
-        hit[owner[self.collides(dense, clear)]] = True
-        return ~hit
+        poses = np.concatenate([np.asarray(s, dtype=float).reshape(-1, 3) for s in segments])
+        sizes = np.array([len(np.asarray(s).reshape(-1, 3)) for s in segments], dtype=np.int64)
+        return self.packed_safe(poses, sizes, clear)
+
+    def packed_safe(self, poses: np.ndarray, sizes: np.ndarray, clear: bool = False) -> np.ndarray:
+        """:meth:`segments_safe` of segments given packed (:func:`densify_packed`).
+
+        Args:
+            poses: ``(sum(sizes), 3)`` ego-frame poses of segment 0, then of segment 1, …
+            sizes: ``(K,)`` poses per segment.
+
+        Returns:
+            ``(K,)`` bool.
+        """
+        sizes = np.asarray(sizes, dtype=np.int64).reshape(-1)
+        if len(sizes) == 0:
+            return np.zeros(0, dtype=bool)
+        dense, owner = densify_packed(poses, sizes, self.config.check_step)
+        return ~self._tests[bool(clear)].any_hits(dense, owner, len(sizes))
 
     def path_safe(self, path: Path, clear: bool = False) -> bool:
         """Whether a whole ego-frame path passes the safe (or ``clear``) test."""
         return bool(self.paths_safe([path], clear)[0])
 
     def paths_safe(self, paths: Sequence[Path], clear: bool = False) -> np.ndarray:
-        """:meth:`path_safe` of several paths in one batched test → ``(len(paths),)`` bool."""
-        segs = [seg.poses for p in paths for seg in p.segments]
-        owner = np.repeat(np.arange(len(paths)), [len(p.segments) for p in paths])
+        """:meth:`path_safe` of several paths in one batched test → ``(len(paths),)`` bool.
+
+        A segment that several paths hold (the same :class:`~multipark.plan.Segment` object, as
+        beam decoding's candidates hold their common prefix) is tested once.
+        """
+        poses, path_of, seg_of = distinct_segments(paths)
         failed = np.zeros(len(paths), dtype=bool)
-        failed[owner[~self.segments_safe(segs, clear)]] = True
+        failed[path_of[~self.segments_safe(poses, clear)[seg_of]]] = True
         return ~failed
 
     def clearance(self, poses: np.ndarray) -> float:
         """Smallest estimated footprint clearance [m] over ``(N, 3)`` ego-frame poses (ESDF, for information)."""
+        return float(self._pose_clearance(poses).min())
+
+    def clearances(self, paths: Sequence[Path]) -> np.ndarray:
+        """:meth:`clearance` of each path's poses → ``(len(paths),)`` [m], a shared segment computed once
+        (:meth:`paths_safe`); ``inf`` for a path without poses."""
+        poses, path_of, seg_of = distinct_segments(paths)
+        out = np.full(len(paths), np.inf)
+        sizes = np.array([len(p) for p in poses], dtype=np.int64)
+        if sizes.sum() == 0:
+            return out
+        per_pose = self._pose_clearance(np.concatenate(poses))
+        seg_min = np.full(len(poses), np.inf)
+        seg_min[sizes > 0] = np.minimum.reduceat(per_pose, (np.cumsum(sizes) - sizes)[sizes > 0])
+        np.minimum.at(out, path_of, seg_min[seg_of])
+        return out
+
+    def _pose_clearance(self, poses: np.ndarray) -> np.ndarray:
+        """``(N,)`` the estimated footprint clearance [m] at each of ``(N, 3)`` ego-frame poses."""
         p = np.asarray(poses, dtype=float).reshape(-1, 3)
         c, s = np.cos(p[:, 2:3]), np.sin(p[:, 2:3])
         x = p[:, 0:1] + c * self.samples[:, 0] - s * self.samples[:, 1]
         y = p[:, 1:2] + s * self.samples[:, 0] + c * self.samples[:, 1]
         d = bilinear_pixels(self.esdf, self.grid.local_to_pixel(np.stack([x, y], axis=-1)))
-        return float((d - self.depth).min())
+        return (d - self.depth).min(axis=1)
 
     def endpoint(self, final_pose: np.ndarray, target: np.ndarray) -> tuple[float, float, float, bool]:
         """``(|Δx|, |Δy|, |Δψ|, reaches)`` of an ego-frame final pose in the target pose's frame."""
+        lon, lat, yaw, reaches = self.endpoints(np.asarray(final_pose, dtype=float).reshape(1, 3), target)
+        return float(lon[0]), float(lat[0]), float(yaw[0]), bool(reaches[0])
+
+    def endpoints(self, final_poses: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, ...]:
+        """:meth:`endpoint` of ``(N, 3)`` ego-frame final poses: four ``(N,)`` arrays (the last bool)."""
         cfg = self.config
-        d = relative(np.asarray(target, dtype=float), np.asarray(final_pose, dtype=float))
-        lon, lat, yaw = abs(float(d[0])), abs(float(d[1])), abs(float(np.arctan2(np.sin(d[2]), np.cos(d[2]))))
-        return lon, lat, yaw, lon <= cfg.reach_long and lat <= cfg.reach_lat and yaw <= cfg.reach_yaw
+        d = relative(np.asarray(target, dtype=float), np.asarray(final_poses, dtype=float).reshape(-1, 3))
+        lon, lat, yaw = np.abs(d[:, 0]), np.abs(d[:, 1]), np.abs(np.arctan2(np.sin(d[:, 2]), np.cos(d[:, 2])))
+        return lon, lat, yaw, (lon <= cfg.reach_long) & (lat <= cfg.reach_lat) & (yaw <= cfg.reach_yaw)
 
     def miss(self, final_pose: np.ndarray, target: np.ndarray) -> float:
         """The endpoint error ``|Δx| + |Δy| + L·|Δψ|`` [m] of a path that misses the target, 0 if it reaches it."""
-        lon, lat, yaw, reaches = self.endpoint(final_pose, target)
-        return self._miss(lon, lat, yaw, reaches)
+        return float(self.misses(np.asarray(final_pose, dtype=float).reshape(1, 3), target)[0])
+
+    def misses(self, final_poses: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """:meth:`miss` of ``(N, 3)`` ego-frame final poses → ``(N,)``."""
+        lon, lat, yaw, reaches = self.endpoints(final_poses, target)
+        return np.where(reaches, 0.0, lon + lat + self.wheelbase * yaw)
 
     def _miss(self, lon: float, lat: float, yaw: float, reaches: bool) -> float:
         return 0.0 if reaches else lon + lat + self.wheelbase * yaw
@@ -229,6 +318,16 @@ class CandidateSelector:
         clear = (safe and self.path_safe(cand.path, clear=True)) if clear is None else bool(clear)
         return CandidateReport(clearance=clearance, long_offset=lon, lat_offset=lat, yaw_offset=yaw,
                                safe=safe, reaches=reaches, clear=clear)
+
+    def reports(self, cands: Sequence[Candidate], target: np.ndarray, safe: Sequence[bool],
+                clear: Sequence[bool]) -> list[CandidateReport]:
+        """:meth:`report` of several candidates whose test results are known, clearances and endpoints batched."""
+        clearance = self.clearances([c.path for c in cands])
+        ends = np.array([c.path.final_pose() for c in cands], dtype=float).reshape(-1, 3)
+        lon, lat, yaw, reaches = self.endpoints(ends, target)
+        return [CandidateReport(clearance=float(clearance[i]), long_offset=float(lon[i]), lat_offset=float(lat[i]),
+                                yaw_offset=float(yaw[i]), safe=bool(safe[i]), reaches=bool(reaches[i]),
+                                clear=bool(clear[i])) for i in range(len(cands))]
 
     def rank(self, cands: list[Candidate], target: np.ndarray,
              passed: Sequence[bool] | None = None) -> tuple[list[int], list[CandidateReport]]:
@@ -249,7 +348,7 @@ class CandidateSelector:
             clear = np.zeros(len(cands), dtype=bool)  # not safe implies not clear
             if safe.any():
                 clear[safe] = self.paths_safe([p for p, s in zip(paths, safe) if s], clear=True)
-        reports = [self.report(c, target, s, k) for c, s, k in zip(cands, safe, clear)]
+        reports = self.reports(cands, target, safe, clear)
 
         def key(i: int) -> tuple:
             r = reports[i]
