@@ -11,8 +11,8 @@ from multipark.bev.grid import Grid
 from multipark.collision.grid import CellFootprintChecker
 from multipark.data.features import bev_config_of
 from multipark.model import build_model, rollout_paths
-from multipark.plan import Segment
-from multipark.planner.beam import BeamConfig, BeamDecoder, _Chain
+from multipark.planner.beam import TEST_AHEAD, BeamConfig, BeamDecoder
+from multipark.planner.beam_chains import Chains, SegmentStore, empty_chains
 from multipark.planner.selection import CandidateSelector, SelectionConfig, densify_segments
 from multipark.vehicle import DEFAULT_VEHICLE
 from tests.test_model_batches import synthetic_batch, tiny_config
@@ -70,27 +70,50 @@ def test_an_unpruned_beam_contains_every_rollout_chain():
     assert any(len(c.path.segments) > 1 for cands in out for c in cands)
 
 
-def _straight(y: float, logp: float, alive: bool, safe: bool, sel: CandidateSelector,
-              target: np.ndarray) -> _Chain:
+def _one_segment_chains(sel: CandidateSelector, target: np.ndarray,
+                        rows: list[tuple[np.ndarray, int, float, bool, bool | None]]) -> tuple[Chains, SegmentStore]:
+    """One scene's chains of one segment each, from ``(poses, gear, logp, alive, safe)`` (``safe`` None: untested)."""
+    n, size = len(rows), max(len(r[0]) for r in rows)
+    padded = np.zeros((n, size, 3))
+    for j, r in enumerate(rows):
+        padded[j, : len(r[0])] = r[0]
+    store = SegmentStore()
+    store.add(padded, [len(r[0]) for r in rows], [r[1] for r in rows])
+    chains = empty_chains(1, n, 1)
+    for j, (poses, gear, logp, alive, safe) in enumerate(rows):
+        chains.used[0, j], chains.logp[0, j], chains.alive[0, j], chains.gear[0, j] = True, logp, alive, gear
+        chains.safe[0, j], chains.pending[0, j] = safe is not False, safe is None
+        chains.start[0, j] = chains.end[0, j] = poses[-1]
+        chains.miss[0, j] = 0.0 if alive else sel.miss(poses[-1], target)
+        chains.history[0, j, 0] = j
+    return chains, store
+
+
+def _straight(y: float) -> np.ndarray:
     x = np.linspace(0.0, 8.0, 33)
-    poses = np.stack([x, np.full_like(x, y), np.zeros_like(x)], axis=-1)
-    return _Chain([Segment(1, poses)], logp, safe, alive, poses[-1].copy(),
-                  0.0 if alive else sel.miss(poses[-1], target))
+    return np.stack([x, np.full_like(x, y), np.zeros_like(x)], axis=-1)
+
+
+def _kept(chains: Chains) -> list[float]:
+    """The kept chains by their log-probabilities (all distinct in these tests)."""
+    return list(chains.logp[0, chains.used[0]])
 
 
 def test_pruning_keeps_safe_chains_before_likely_ones_and_drops_misses():
     model = _model()
     sel = _selectors(model, 1)[0]
     target = np.array([8.0, 0.0, 0.0])
+    rows = [(_straight(0.0), 1, -0.1, True, False),  # unsafe, likely
+            (_straight(0.0), 1, -5.0, True, True),  # safe
+            (_straight(2.0), 1, -1.0, False, True),  # stopped 2 m beside the target
+            (_straight(0.0), 1, -6.0, False, True)]  # stopped at the target
+    chains, store = _one_segment_chains(sel, target, rows)
+    assert abs(chains.miss[0, 2] - 2.0) < 1e-9 and chains.miss[0, 3] == 0.0
     dec = BeamDecoder(model, BeamConfig(width=2))
-    unsafe_likely = _straight(0.0, -0.1, True, False, sel, target)
-    safe = _straight(0.0, -5.0, True, True, sel, target)
-    missed = _straight(2.0, -1.0, False, True, sel, target)  # stopped 2 m beside the target
-    arrived = _straight(0.0, -6.0, False, True, sel, target)  # stopped at the target
-    assert abs(missed.miss - 2.0) < 1e-9 and arrived.miss == 0.0
-    kept = dec._prune([unsafe_likely, safe, missed, arrived], sel)
-    assert kept == [safe, arrived]
-    assert dec._prune([unsafe_likely, missed], sel) == [missed, unsafe_likely]
+    assert _kept(dec.prune(chains, store, 0, [sel])) == [-5.0, -6.0]
+    assert _kept(dec.prune(chains.take(np.array([[0, 2]])), store, 0, [sel])) == [-1.0, -0.1]
+    wide = BeamDecoder(model, BeamConfig(width=8)).prune(chains, store, 0, [sel])
+    assert wide.shape == (1, 4) and _kept(wide) == [-5.0, -6.0, -1.0, -0.1]
 
 
 def test_beam_decoding_steers_around_an_obstacle_the_rollout_hits():
@@ -138,13 +161,27 @@ def test_the_beam_prunes_a_chain_whose_nose_sweeps_a_cell_between_its_waypoints(
     assert found is not None
     sel = CandidateSelector(found, bev, DEFAULT_VEHICLE)
     assert not sel.collides(turn).any()  # every waypoint's footprint misses the cell
-    sweeping = _Chain([Segment(1, turn)], -0.1, True, True, turn[-1].copy())
     back = np.stack([-s, np.zeros_like(s), np.zeros_like(s)], axis=-1)
-    reversing = _Chain([Segment(-1, back)], -5.0, True, True, back[-1].copy())
-    dec = BeamDecoder(_model(), BeamConfig(width=1))
-    dec._check([sweeping, reversing], sel)
-    assert not sweeping.safe and reversing.safe
-    assert dec._prune([sweeping, reversing], sel) == [reversing]
+    target = np.array([8.0, 0.0, 0.0])
+    chains, store = _one_segment_chains(sel, target, [(turn, 1, -0.1, True, None), (back, -1, -5.0, True, None)])
+    both = BeamDecoder(_model(), BeamConfig(width=2)).prune(chains, store, 0, [sel])
+    assert list(both.safe[0]) == [True, False] and _kept(both) == [-5.0, -0.1]  # tested as they were kept
+    assert not both.pending.any()
+    assert _kept(BeamDecoder(_model(), BeamConfig(width=1)).prune(chains, store, 0, [sel])) == [-5.0]
+
+
+def test_the_beam_tests_only_the_segments_of_chains_it_may_keep():
+    """The likely chains' new segments are tested (and a few past the width: TEST_AHEAD); the rest are not."""
+    model = _model()
+    sel = _selectors(model, 1)[0]
+    calls = []
+    packed_safe = sel.packed_safe
+    sel.packed_safe = lambda poses, sizes, clear=False: calls.append(len(sizes)) or packed_safe(poses, sizes, clear)
+    target = np.array([8.0, 0.0, 0.0])
+    chains, store = _one_segment_chains(sel, target, [(_straight(0.0), 1, -1.0 - j, True, None) for j in range(20)])
+    kept = BeamDecoder(model, BeamConfig(width=8)).prune(chains, store, 0, [sel])
+    assert _kept(kept) == [-1.0 - j for j in range(8)] and kept.safe[0].all()
+    assert calls == [8 + int(np.ceil(8 * TEST_AHEAD))] and calls[0] < 20
 
 
 def test_with_clear_first_the_beam_prunes_a_chain_that_grazes_an_obstacle_past_its_cells():
@@ -153,11 +190,12 @@ def test_with_clear_first_the_beam_prunes_a_chain_that_grazes_an_obstacle_past_i
     dec = BeamDecoder(_model(), BeamConfig(width=1))
     for clear_first in (False, True):
         sel = CandidateSelector(_grazing_occ(), bev, DEFAULT_VEHICLE, SelectionConfig(clear_first=clear_first))
-        grazing = _straight(0.0, -0.1, True, True, sel, target)  # the footprint overlaps the true block by 2 cm
-        wide = _straight(-0.3, -5.0, True, True, sel, target)
-        dec._check([grazing, wide], sel)
-        assert wide.safe and grazing.safe != clear_first
-        assert dec._prune([grazing, wide], sel) == [wide if clear_first else grazing]
+        # the first footprint overlaps the true block by 2 cm
+        chains, store = _one_segment_chains(sel, target, [(_straight(0.0), 1, -0.1, True, None),
+                                                          (_straight(-0.3), 1, -5.0, True, None)])
+        tested = BeamDecoder(_model(), BeamConfig(width=2)).prune(chains, store, 0, [sel])
+        assert list(tested.safe[0]) == ([True, False] if clear_first else [True, True])
+        assert _kept(dec.prune(chains, store, 0, [sel])) == ([-5.0] if clear_first else [-0.1])
 
 
 def test_bad_beam_sizes_and_models_are_refused():

@@ -29,19 +29,30 @@ rollout integrates it (one RK2 step per piece); the paths themselves are integra
 All scenes of a batch are decoded together: each step runs the decoder once on the ``(B, W)``
 chain ends (a model with ``decode_live_only`` set, the ONNX Runtime back end, on the chains
 still alive only: decoding contexts are independent, so their outputs are the same).
+
+The search runs on arrays (:mod:`multipark.planner.beam_chains`): per segment step, all chains
+of the batch are stopped, extended, integrated (:func:`~multipark.data.chunks.chunks_to_poses`,
+the same numbers as :func:`~multipark.data.chunks.chunk_to_poses` per chain) and ranked at once.
+A new segment is tested only where its chain may be kept: a test can only lower a chain's key,
+so pruning by the keys as known (an untested chain's its parent's), testing the kept chains
+not yet tested (and a few next ones, :data:`TEST_AHEAD`) and pruning again until every kept
+chain is tested keeps exactly the chains, in the same order, that testing every new segment
+first would keep. The chains pruned untested are never tested.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass, fields
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 
-from multipark.data.chunks import chunk_to_poses
+from multipark.data.chunks import chunks_to_poses
 from multipark.geometry.integrate import integrate_chunk
-from multipark.plan import Candidate, Path, Segment
+from multipark.plan import Candidate, Path
+from multipark.planner.beam_chains import Chains, SegmentStore, empty_chains
 from multipark.planner.selection import CandidateSelector
 
 
@@ -75,22 +86,11 @@ def supports_beam(model: torch.nn.Module) -> bool:
     return isinstance(model, MultiPark) or bool(getattr(model, "segment_queries", False))
 
 
-@dataclass
-class _Chain:
-    segments: list[Segment] = field(default_factory=list)  # dense poses, joints exact
-    logp: float = 0.0
-    safe: bool = True  # every segment passes the selector's first test (CandidateSelector.segments_safe)
-    alive: bool = True
-    start: np.ndarray = field(default_factory=lambda: np.zeros(3))  # next segment's start, as the rollout integrates it
-    miss: float = 0.0  # endpoint error [m] once stopped (CandidateSelector.miss), 0 at the target
+TEST_AHEAD = 0.25  # share of the width past it whose untested chains each pruning round tests as well (speed only)
 
-    @property
-    def end(self) -> np.ndarray:
-        return self.segments[-1].poses[-1] if self.segments else np.zeros(3)
 
-    @property
-    def gear(self) -> int:
-        return self.segments[-1].gear
+def _numpy(d: dict[str, torch.Tensor], name: str) -> np.ndarray:
+    return d[name].double().cpu().numpy()
 
 
 class BeamDecoder:
@@ -112,28 +112,11 @@ class BeamDecoder:
         self.model = model
         self.config = config
 
-    def _key(self, chain: _Chain, selector: CandidateSelector) -> float:
-        k = chain.logp
-        if not chain.safe:
-            k -= self.config.unsafe_penalty
-        if not chain.alive and chain.miss > 0.0:
-            k -= self.config.miss_penalty + chain.miss
-        return k
-
-    def _extend(self, chain: _Chain, gear: int, ds: float, kappa: np.ndarray, logp: float) -> _Chain:
-        """``chain`` grown by one segment; its safety is the parent's until :meth:`_check` tests the segment."""
-        poses = chunk_to_poses(chain.end, ds, kappa, gear, max_step=self.config.max_step)
-        start = integrate_chunk(chain.start, ds, kappa, gear)[-1]
-        return _Chain(chain.segments + [Segment(gear, poses)], chain.logp + logp, chain.safe, True, start)
-
-    @staticmethod
-    def _check(grown: list[_Chain], selector: CandidateSelector) -> list[_Chain]:
-        """Tests the new last segments of ``grown`` in one batch (an unsafe chain stays unsafe)."""
-        todo = [c for c in grown if c.safe]
-        tested = selector.segments_safe([c.segments[-1].poses for c in todo], clear=selector.prunes_by_clear)
-        for c, ok in zip(todo, tested):
-            c.safe = bool(ok)
-        return grown
+    def keys(self, chains: Chains) -> np.ndarray:
+        """``(B, K)`` the pruning key of each chain, larger first (module docstring)."""
+        cfg = self.config
+        k = chains.logp - np.where(chains.safe, 0.0, cfg.unsafe_penalty)
+        return k - np.where(~chains.alive & (chains.miss > 0.0), cfg.miss_penalty + chains.miss, 0.0)
 
     @torch.no_grad()
     def decode(self, bev: torch.Tensor, target_pose: torch.Tensor, selectors: list[CandidateSelector],
@@ -152,72 +135,157 @@ class BeamDecoder:
             softmax of the chains' log-probabilities over the scene's candidates.
         """
         cfg, mcfg = self.config, self.model.config
-        pad = mcfg.pad_index
         b = bev.shape[0]
+        steps = cfg.max_segments or mcfg.n_segments
         targets = target_pose.double().cpu().numpy()
         scene = self.model.encode(bev, target_pose) if scene is None else scene
+        store = SegmentStore()
         d = self.model.decode(scene, bev.new_zeros(b, 1, 3))
-        logp = F.log_softmax(d["score_logits"][:, 0].double(), dim=-1).cpu().numpy()  # (B, 2, N_q)
-        ds, kappa = d["ds"][:, 0].double().cpu().numpy(), d["kappa"][:, 0].double().cpu().numpy()
-        beams: list[list[_Chain]] = []
-        for i in range(b):
-            first = []
-            for row, gear in ((0, 1), (1, -1)):
-                for q in np.argsort(-logp[i, row, :pad], kind="stable")[: cfg.first_branch]:
-                    first.append(self._extend(_Chain(), gear, ds[i, row, q], kappa[i, row, q], logp[i, row, q]))
-            beams.append(self._prune(self._check(first, selectors[i]), selectors[i]))
+        chains = self.prune(self._first(d, store, steps), store, 0, selectors)
         live_only = bool(getattr(self.model, "decode_live_only", False))  # decode the live chains only
-        for _ in range(1, cfg.max_segments or mcfg.n_segments):
-            if not any(c.alive for beam in beams for c in beam):
+        for step in range(1, steps):
+            live = chains.used & chains.alive
+            if not live.any():
                 break
             # the decoder's context of chain k of scene i: k, or with live_only its rank among the live chains
-            cols = [list(range(len(beam))) for beam in beams]
-            if live_only:
-                cols = [list(np.cumsum([c.alive for c in beam]) - 1) for beam in beams]
-            w = max(max(col, default=0) + 1 for col in cols)
-            starts = np.zeros((b, w, 3))
-            for i, beam in enumerate(beams):
-                for k, c in enumerate(beam):
-                    if c.alive or not live_only:
-                        starts[i, cols[i][k]] = c.start
+            filled = live if live_only else chains.used
+            cols = np.cumsum(filled, axis=1) - 1
+            starts = np.zeros((b, int(filled.sum(axis=1).max()), 3))
+            rows, ks = np.nonzero(filled)
+            starts[rows, cols[rows, ks]] = chains.start[rows, ks]
             d = self.model.decode(scene, torch.as_tensor(starts, dtype=bev.dtype, device=bev.device))
-            logp = F.log_softmax(d["score_logits"].double(), dim=-1).cpu().numpy()  # (B, W, 2, N_q)
-            valid = d["valid_logits"].double().cpu().numpy()
-            ds, kappa = d["ds"].double().cpu().numpy(), d["kappa"].double().cpu().numpy()
-            for i, beam in enumerate(beams):
-                grown: list[_Chain] = []
-                new: list[_Chain] = []
-                for k, c in enumerate(beam):
-                    if not c.alive:
-                        grown.append(c)
-                        continue
-                    gear = -c.gear
-                    row = 0 if gear > 0 else 1
-                    col = cols[i][k]
-                    lp, vl = logp[i, col, row], valid[i, col, row]
-                    best = int(np.argmax(lp))
-                    # the rollout stops on an invalid best query with log(1 - validity), else on padding
-                    stop = -float(np.logaddexp(0.0, vl[best])) if best != pad and vl[best] < 0.0 else float(lp[pad])
-                    grown.append(_Chain(c.segments, c.logp + stop, c.safe, False, c.start,
-                                        selectors[i].miss(c.end, targets[i])))
-                    order = [q for q in np.argsort(-lp[:pad], kind="stable") if vl[q] >= 0.0][: cfg.branch]
-                    new += [self._extend(c, gear, ds[i, col, row, q], kappa[i, col, row, q], lp[q]) for q in order]
-                    grown += new[len(new) - len(order):]
-                self._check(new, selectors[i])  # the chains in `grown` are tested in place
-                beams[i] = self._prune(grown, selectors[i])
-        out = []
-        for i, beam in enumerate(beams):
-            for c in beam:
-                c.alive = False  # the segment budget is spent: chains end where they are
-            lp = np.array([c.logp for c in beam])
-            score = np.exp(lp - lp.max())
-            score /= score.sum()
-            cands = [Candidate(float(s), Path(c.segments)) for s, c in zip(score, beam)]
-            order, _ = selectors[i].rank(cands, targets[i], passed=[c.safe for c in beam])
-            out.append([cands[j] for j in order])
-        return out
+            grown = self._grow(chains, d, cols, store, step, selectors, targets)
+            chains = self.prune(grown, store, step, selectors)
+        return [self._ranked(chains, i, store, selectors[i], targets[i]) for i in range(b)]
 
-    def _prune(self, chains: list[_Chain], selector: CandidateSelector) -> list[_Chain]:
-        keys = [self._key(c, selector) for c in chains]
-        order = sorted(range(len(chains)), key=lambda j: -keys[j])
-        return [chains[j] for j in order[: self.config.width]]
+    def _first(self, d: dict[str, torch.Tensor], store: SegmentStore, steps: int) -> Chains:
+        """The first segments: each scene's ``first_branch`` best queries of each gear, forward first."""
+        cfg = self.config
+        pad = self.model.config.pad_index
+        logp = F.log_softmax(d["score_logits"][:, 0].double(), dim=-1).cpu().numpy()  # (B, 2, N_q)
+        ds, kappa = _numpy(d, "ds")[:, 0], _numpy(d, "kappa")[:, 0]  # (B, 2, N_q), (B, 2, N_q, N_p)
+        b = logp.shape[0]
+        q = np.argsort(-logp[..., :pad], axis=-1, kind="stable")[..., : cfg.first_branch].reshape(b, -1)
+        row = np.broadcast_to(np.repeat([0, 1], cfg.first_branch), q.shape)
+        bi = np.broadcast_to(np.arange(b)[:, None], q.shape)
+        gear = 1 - 2 * row
+        chains = empty_chains(b, q.shape[1], steps)
+        zero = np.zeros((q.size, 3))
+        seg = self._segments(zero, zero, ds[bi, row, q].ravel(), kappa[bi, row, q].reshape(q.size, -1),
+                             gear.ravel(), store)
+        chains.used[:] = chains.alive[:] = chains.pending[:] = True
+        chains.logp[:] = 0.0 + logp[bi, row, q]
+        chains.gear[:] = gear
+        chains.start[:], chains.end[:] = seg["start"].reshape(b, -1, 3), seg["end"].reshape(b, -1, 3)
+        chains.history[:, :, 0] = seg["index"].reshape(b, -1)
+        return chains
+
+    def _segments(self, start: np.ndarray, end: np.ndarray, ds: np.ndarray, kappa: np.ndarray, gear: np.ndarray,
+                  store: SegmentStore) -> dict[str, np.ndarray]:
+        """``n`` new segments from chain ends ``end`` ``(n, 3)`` (rollout starts ``start``), stored as the next step.
+
+        Returns ``start`` and ``end`` ``(n, 3)`` (the next segment's start as the rollout integrates
+        it, the last dense pose) and ``index`` ``(n,)`` (the segments' indices in their step).
+        """
+        poses, sizes = chunks_to_poses(end, ds, kappa, gear, max_step=self.config.max_step)
+        store.add(poses, sizes, gear)
+        return {"start": integrate_chunk(start, ds, kappa, gear)[:, -1], "end": poses[np.arange(len(sizes)), sizes - 1],
+                "index": np.arange(len(sizes))}
+
+    def _grow(self, chains: Chains, d: dict[str, torch.Tensor], cols: np.ndarray, store: SegmentStore, step: int,
+              selectors: Sequence[CandidateSelector], targets: np.ndarray) -> Chains:
+        """Every chain of ``chains`` stopped, and continued with its gear's ``branch`` best valid queries.
+
+        Args:
+            chains: ``(B, K)`` the beams after the last step.
+            d: the decoder's outputs ``(B, W, 2, N_q …)`` at the chains' starts.
+            cols: ``(B, K)`` the decoder's context of each chain.
+
+        Returns:
+            ``(B, K·(1 + branch))`` chains: chain ``k`` (stopped if it was alive) in slot
+            ``k·(1 + branch)``, its continuations after it in query order; safety pending.
+        """
+        cfg = self.config
+        pad = self.model.config.pad_index
+        logp = F.log_softmax(d["score_logits"].double(), dim=-1).cpu().numpy()  # (B, W, 2, N_q)
+        valid, ds, kappa = _numpy(d, "valid_logits"), _numpy(d, "ds"), _numpy(d, "kappa")
+        bi, ki = np.nonzero(chains.used & chains.alive)
+        n = len(bi)
+        gear = -chains.gear[bi, ki]
+        row, col = (gear < 0).astype(np.int64), cols[bi, ki]
+        lp, vl = logp[bi, col, row], valid[bi, col, row]  # (n, N_q)
+        # the rollout stops on an invalid best query with log(1 - validity), else on padding
+        best = lp.argmax(axis=1)
+        vb = vl[np.arange(n), best]
+        stop = np.where((best != pad) & (vb < 0.0), -np.logaddexp(0.0, vb), lp[:, pad])
+        miss = np.zeros(n)
+        for i in np.unique(bi):
+            miss[bi == i] = selectors[i].misses(chains.end[i, ki[bi == i]], targets[i])
+        # continuations: the branch best valid queries, best first
+        order = np.argsort(-lp[:, :pad], axis=1, kind="stable")
+        ok = np.take_along_axis(vl[:, :pad] >= 0.0, order, axis=1)
+        rank = np.cumsum(ok, axis=1) - 1
+        ci, qi = np.nonzero(ok & (rank < cfg.branch))
+        q, slot = order[ci, qi], rank[ci, qi] + 1
+        pb, pk = bi[ci], ki[ci]
+        seg = self._segments(chains.start[pb, pk], chains.end[pb, pk], ds[pb, col[ci], row[ci], q],
+                             kappa[pb, col[ci], row[ci], q], gear[ci], store)
+        # the grown slots
+        b, k = chains.shape
+        per = 1 + cfg.branch
+        grown = empty_chains(b, k * per, chains.history.shape[2])
+        for f in fields(Chains):
+            getattr(grown, f.name)[:, ::per] = getattr(chains, f.name)
+        grown.logp[bi, ki * per] += stop
+        grown.alive[bi, ki * per] = False
+        grown.miss[bi, ki * per] = miss
+        at = pk * per + slot
+        grown.used[pb, at] = grown.alive[pb, at] = True
+        grown.logp[pb, at] = chains.logp[pb, pk] + lp[ci, q]
+        grown.safe[pb, at] = grown.pending[pb, at] = chains.safe[pb, pk]  # an unsafe chain stays unsafe
+        grown.gear[pb, at] = gear[ci]
+        grown.start[pb, at], grown.end[pb, at] = seg["start"], seg["end"]
+        grown.history[pb, at] = chains.history[pb, pk]
+        grown.history[pb, at, step] = seg["index"]
+        return grown
+
+    def prune(self, grown: Chains, store: SegmentStore, step: int, selectors: Sequence[CandidateSelector]) -> Chains:
+        """The ``width`` best chains of each scene, best first, their new segments tested where they are kept.
+
+        Each round tests the untested chains among the best ``width`` by the keys as known (and
+        those among the next ``width · TEST_AHEAD``, which saves rounds); the result is the same
+        for any look-ahead (module docstring).
+
+        Args:
+            grown: ``(B, G)`` chains; ``pending`` ones have an untested last segment of ``step``.
+            selectors: per scene, whose first test (:attr:`CandidateSelector.prunes_by_clear`) decides.
+
+        Returns:
+            ``(B, min(width, G))`` chains, none pending; a row's unused slots last.
+        """
+        width = self.config.width
+        ahead = width + int(np.ceil(width * TEST_AHEAD))
+        rows = np.arange(grown.shape[0])[:, None]
+        safe, pending = grown.safe.copy(), grown.pending & grown.used
+        while True:
+            keys = self.keys(grown.with_(safe=safe))
+            order = np.lexsort((-keys, ~grown.used), axis=-1)  # stable: ties keep the slot order
+            if not pending[rows, order[:, :width]].any():
+                return grown.with_(safe=safe, pending=pending).take(order[:, :width])
+            todo = pending[rows, order[:, :ahead]]
+            for i in np.flatnonzero(todo.any(axis=1)):
+                k = order[i, :ahead][todo[i]]
+                sel = selectors[i]
+                safe[i, k] = sel.packed_safe(*store.packed(step, grown.history[i, k, step]), clear=sel.prunes_by_clear)
+                pending[i, k] = False
+
+    def _ranked(self, chains: Chains, i: int, store: SegmentStore, selector: CandidateSelector,
+                target: np.ndarray) -> list[Candidate]:
+        """Scene ``i``'s chains as candidates ranked by ``selector``: the segment budget is spent, chains end here."""
+        n = int(chains.used[i].sum())
+        lp = chains.logp[i, :n]
+        score = np.exp(lp - lp.max())
+        score /= score.sum()
+        cands = [Candidate(float(s), Path(store.path_segments(chains.history[i, k]))) for k, s in enumerate(score)]
+        order, _ = selector.rank(cands, target, passed=chains.safe[i, :n])
+        return [cands[j] for j in order]
