@@ -92,10 +92,13 @@ def worker(args) -> None:
     torch.set_num_threads(config.num_threads)
     m = config.model
     opts = dict(bev=bev_config_of(m), max_segments=m.n_segments, pieces=m.n_pieces, max_points=config.data.max_points)
-    if "cache" in inspect.signature(ShardDataset).parameters:  # as `multipark train` opens it
-        opts["cache"] = True
-    train_set = ShardDataset(config.data.train_dir, kinds=config.data.kinds, **opts)  # built by the driver
-    opts.pop("cache", None)
+    params = inspect.signature(ShardDataset).parameters
+    extra = {}
+    if "cache" in params:  # as `multipark train` opens it
+        extra["cache"] = True
+    if "cache_dir" in params:  # items on disk, shared by the processes: a fresh folder per run, so every run starts cold
+        extra["cache_dir"] = str(Path(args.run_dir) / "items")
+    train_set = ShardDataset(config.data.train_dir, kinds=config.data.kinds, **opts, **extra)  # built by the driver
     val_set = ShardDataset(config.data.val_dir, kinds=("full",), **opts)
     run = Path(args.run_dir)
     t0 = time.perf_counter()

@@ -107,8 +107,10 @@ def test_decoder_step_matches_torch_for_any_batch_of_chains(raster_export):
     target = torch.tensor([[6.0, -4.0, 1.6], [-3.0, 5.0, -1.5], [8.0, 1.0, 0.1]])
     with torch.no_grad():
         sa, sb = ref.encode(bev, target), ort.encode(bev, target)
-        for k in ("memory", "memory_pos", "occ_logits", "psd_logits"):
+        for k in ("memory", "memory_pos"):
             assert (sa[k] - sb[k]).abs().max() <= TOL, k
+        for k in ("occ_logits", "psd_logits"):  # heatmap logits up to ~10: float32 rounding grows with them
+            assert torch.allclose(sa[k], sb[k], rtol=1e-5, atol=TOL), k
         for s in (1, 5):
             starts = torch.randn(3, s, 3, generator=gen) * 3
             da, db = ref.decode(sa, starts), ort.decode(sb, starts)

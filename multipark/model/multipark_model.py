@@ -50,6 +50,10 @@ def _pick(t: Tensor, rows: Tensor, queries: Tensor) -> Tensor:
 class MultiPark(nn.Module):
     """The MultiPark planner network (see the module docstring)."""
 
+    # decoding contexts are independent (self-attention within a context, cross-attention per query),
+    # so a caller may decode only the chains still alive (BeamDecoder.decode): same outputs, fewer starts
+    decode_live_only = True
+
     def __init__(self, config: ModelConfig) -> None:
         super().__init__()
         self.config = config

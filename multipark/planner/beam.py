@@ -27,7 +27,7 @@ rollout integrates it (one RK2 step per piece); the paths themselves are integra
 (at most 0.25 m steps, joints exact), as :func:`multipark.model.paths.rollout_paths` does.
 
 All scenes of a batch are decoded together: each step runs the decoder once on the ``(B, W)``
-chain ends (a model with ``decode_live_only`` set, the ONNX Runtime back end, on the chains
+chain ends (a model with ``decode_live_only`` set, MultiPark and its ONNX Runtime back end, on the chains
 still alive only: decoding contexts are independent, so their outputs are the same).
 
 The search runs on arrays (:mod:`multipark.planner.beam_chains`): per segment step, all chains
