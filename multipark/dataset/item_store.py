@@ -48,6 +48,21 @@ def source_digest() -> str:
     return h.hexdigest()
 
 
+def item_from_rows(arrays: dict[str, np.ndarray], i: int, bev_shape: tuple[int, ...],
+                   bev: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+    """Item ``i`` rebuilt from per-field arrays (row ``i`` of each; ``bits``: the bit-packed 0/1 raster of
+    shape ``bev_shape``, unless ``bev`` gives the raster): fresh tensors, with ``occ_gt`` / ``psd_gt``
+    the raster's first two channels. Shared by the in-memory and the on-disk caches."""
+    item = {k: torch.from_numpy(np.array(v[i])) for k, v in arrays.items() if k != "bits"}
+    if bev is None:
+        bits = np.unpackbits(arrays["bits"][i], count=int(np.prod(bev_shape)))
+        bev = torch.from_numpy(bits.reshape(bev_shape).astype(np.float32))
+    item["bev"] = bev
+    item["occ_gt"] = bev[0].clone()
+    item["psd_gt"] = bev[1].clone()
+    return item
+
+
 def store_key(description: dict) -> str:
     """The folder name of a store: a digest of ``description`` (JSON-serialisable), the store
     version and :func:`source_digest`."""
@@ -140,11 +155,4 @@ class ItemStore:
         """A fresh copy of item ``i`` (changing it leaves the store as it was)."""
         if i in self._raw:
             return {k: v.clone() for k, v in self._raw[i].items()}
-        a = self._arrays
-        item = {k: torch.from_numpy(np.array(v[i])) for k, v in a.items() if k != "bits"}
-        bits = np.unpackbits(a["bits"][i], count=int(np.prod(self._bev_shape)))
-        bev = torch.from_numpy(bits.reshape(self._bev_shape).astype(np.float32))
-        item["bev"] = bev
-        item["occ_gt"] = bev[0].clone()
-        item["psd_gt"] = bev[1].clone()
-        return item
+        return item_from_rows(self._arrays, i, self._bev_shape)

@@ -20,6 +20,7 @@ from multipark.bev.config import BEVConfig
 from multipark.data.features import build_features
 from multipark.data.targets import build_targets
 from multipark.dataset.camera_images import CameraImages, JpegStore
+from multipark.dataset.item_store import item_from_rows
 from multipark.dataset.shards import read_dataset_shard, read_manifest_digest
 from multipark.io.errors import InputError
 from multipark.io.scene_io import scene_from_dict
@@ -203,14 +204,4 @@ class ItemCache:
 
     def get(self, i: int) -> dict[str, torch.Tensor]:
         """A fresh copy of item ``i`` (changing it leaves the cache as it was)."""
-        a = self._arrays
-        item = {k: torch.from_numpy(v[i].copy()) for k, v in a.items() if k != "bits"}
-        if i in self._raw_bev:
-            bev = self._raw_bev[i].clone()
-        else:
-            bits = np.unpackbits(a["bits"][i], count=int(np.prod(self._bev_shape)))
-            bev = torch.from_numpy(bits.reshape(self._bev_shape).astype(np.float32))
-        item["bev"] = bev
-        item["occ_gt"] = bev[0].clone()
-        item["psd_gt"] = bev[1].clone()
-        return item
+        return item_from_rows(self._arrays, i, self._bev_shape, self._raw_bev[i].clone() if i in self._raw_bev else None)
