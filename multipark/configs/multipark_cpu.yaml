@@ -2,8 +2,8 @@
 #   multipark train --config multipark_cpu --out runs/multipark --export multipark/assets/multipark_default.pt
 # builds the default dataset (multipark/configs/dataset_default.yaml) and the validation set when
 # missing, then trains in 2 data-parallel processes of 1 CPU thread each (global batch 16, batches
-# grouped by path length): 15000 steps of teacher forcing (the minutes: multipark/assets/MODEL_CARD.md).
-# No argmax finetuning by default: 300 stage-2 steps lowered the success of the previous checkpoint
+# grouped by path length): 18000 steps of teacher forcing (the minutes: multipark/assets/MODEL_CARD.md).
+# No argmax finetuning by default: 300 stage-2 steps lowered the success of an earlier checkpoint
 # on the seed-2024 tuning set (complex 0.83 -> 0.75, collisions 0.07 -> 0.15; overall 0.78 -> 0.76);
 # stage2_steps: 300 trains them.
 # Every field is documented in multipark/training/config.py, multipark/training/data_spec.py,
