@@ -97,3 +97,20 @@ def test_collate_stacks_and_checks_keys():
     del sample["gt_ds"]
     with pytest.raises(KeyError, match="gt_ds"):
         collate([sample])
+
+
+def test_unmarked_lots_erase_as_the_full_5x5_filter_over_the_batch_did():
+    """The separable filter on the chosen samples only gives what the one 5 x 5 filter over every sample gave."""
+    gen = torch.Generator().manual_seed(4)
+    bev = (torch.rand(6, 3, 40, 30, generator=gen) > 0.7).float()
+    bev[:, 2] = 0.0
+    bev[:, 2, 10:16, 8:14] = 1.0
+    bev[3, 2] = 0.0  # a sample without a target cell
+    cfg = NoiseConfig(drop_prob=0.0, shift_prob=0.0, slot_jitter_prob=0.0, psd_drop_prob=0.5)
+    out = PerceptionNoise(cfg)({"bev": bev}, torch.Generator().manual_seed(9))["bev"]
+    chosen = torch.rand(6, generator=torch.Generator().manual_seed(9)) < 0.5  # the same draw
+    assert 0 < int(chosen.sum()) < 6
+    near = torch.nn.functional.max_pool2d(bev[:, 2:3], 5, stride=1, padding=2)[:, 0] > 0.5
+    expected = bev[:, 1].masked_fill(chosen.view(6, 1, 1) & ~near, 0.0)
+    assert torch.equal(out[:, 1], expected)
+    assert torch.equal(out[:, [0, 2]], bev[:, [0, 2]])

@@ -101,6 +101,15 @@ def shift(x: Tensor, di: Tensor, dj: Tensor) -> Tensor:
     return out
 
 
+def near_target(target: Tensor) -> Tensor:
+    """``(B, H, W)`` bool: the cells within 2 pixels (a 5 x 5 square) of the target channel's filled cells.
+
+    A 5 x 5 max filter, as two separable 1-D ones (the same result, a fifth of the work)."""
+    t = target.unsqueeze(1)
+    t = F.max_pool2d(t, (1, 5), stride=1, padding=(0, 2))
+    return F.max_pool2d(t, (5, 1), stride=1, padding=(2, 0))[:, 0] > 0.5
+
+
 class PerceptionNoise:
     """Batch augmentation: ``batch -> batch`` with a corrupted ``bev`` (see the module docstring)."""
 
@@ -137,10 +146,10 @@ class PerceptionNoise:
             d = offsets(cfg.slot_jitter_prob, cfg.slot_jitter_max_px)
             bev[:, PSD:TARGET + 1] = shift(bev[:, PSD:TARGET + 1], d[0], d[1])
         if cfg.psd_drop_prob > 0.0:
-            # the target slot's own outline stays: it lies within 2 pixels of the filled target
-            near_target = F.max_pool2d(bev[:, TARGET:TARGET + 1], 5, stride=1, padding=2)[:, 0] > 0.5
-            erase = (rand(b) < cfg.psd_drop_prob).view(b, 1, 1) & ~near_target
-            bev[:, PSD] = bev[:, PSD].masked_fill(erase, 0.0)
+            chosen = (rand(b) < cfg.psd_drop_prob).nonzero().squeeze(1)
+            if len(chosen):
+                # the target slot's own outline stays: it lies within 2 pixels of the filled target
+                bev[chosen, PSD] = bev[chosen, PSD].masked_fill(~near_target(bev[chosen, TARGET]), 0.0)
         out = dict(batch)
         out["bev"] = bev
         return out
