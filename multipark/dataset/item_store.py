@@ -63,6 +63,16 @@ def item_from_rows(arrays: dict[str, np.ndarray], i: int, bev_shape: tuple[int, 
     return item
 
 
+def item_to_rows(item: dict[str, torch.Tensor]) -> tuple[dict[str, np.ndarray], np.ndarray | None]:
+    """An item as the caches keep it: its fields but the raster (and ``occ_gt`` / ``psd_gt``, the raster's
+    first two channels) as arrays, and the raster bit-packed (``None`` when it is not 0/1). The inverse
+    of :func:`item_from_rows`."""
+    bev = item["bev"].numpy()
+    fields = {k: v.numpy() for k, v in item.items() if k not in ("bev", "occ_gt", "psd_gt")}
+    binary = ((bev == 0) | (bev == 1)).all()
+    return fields, np.packbits(bev.astype(bool), axis=None) if binary else None
+
+
 def store_key(description: dict) -> str:
     """The folder name of a store: a digest of ``description`` (JSON-serialisable), the store
     version and :func:`source_digest`."""
@@ -138,17 +148,16 @@ class ItemStore:
 
     def put(self, i: int, item: dict[str, torch.Tensor]) -> None:
         """Keep item ``i`` (its ``occ_gt`` / ``psd_gt`` are the raster's first two channels)."""
-        bev = item["bev"].numpy()
-        fields = {k: v.numpy() for k, v in item.items() if k not in ("bev", "occ_gt", "psd_gt")}
-        if not ((bev == 0) | (bev == 1)).all():
+        fields, bits = item_to_rows(item)
+        if bits is None:
             self._raw[i] = {k: v.clone() for k, v in item.items()}
             return
         if self._arrays is None:
-            self._create(bev.shape, fields)
+            self._create(tuple(item["bev"].shape), fields)
         a = self._arrays
         for k, v in fields.items():
             a[k][i] = v
-        a["bits"][i] = np.packbits(bev.astype(bool), axis=None)
+        a["bits"][i] = bits
         self._filled[i] = 1  # after the data
 
     def get(self, i: int) -> dict[str, torch.Tensor]:

@@ -20,7 +20,7 @@ from multipark.bev.config import BEVConfig
 from multipark.data.features import build_features
 from multipark.data.targets import build_targets
 from multipark.dataset.camera_images import CameraImages, JpegStore
-from multipark.dataset.item_store import item_from_rows
+from multipark.dataset.item_store import item_from_rows, item_to_rows
 from multipark.dataset.shards import read_dataset_shard, read_manifest_digest
 from multipark.io.errors import InputError
 from multipark.io.scene_io import scene_from_dict
@@ -94,10 +94,8 @@ class ShardDataset(Dataset):
             self._items = self._items[:limit]
         self._cameras = cameras
         self._image_refs = self._image_refs[:len(self._items)] if cameras is not None else []
-        self._cache = None
-        if cache:
-            self._cache = self._disk_cache(cache_dir, sources, kinds, limit) if cache_dir is not None else None
-            self._cache = ItemCache(len(self._items)) if self._cache is None else self._cache
+        store = self._disk_cache(cache_dir, sources, kinds, limit) if cache and cache_dir is not None else None
+        self._cache = store if store is not None else (ItemCache(len(self._items)) if cache else None)
         self._image_cache = JpegStore() if cache and images else None
         if not self._items:
             raise InputError("no samples found", file=", ".join(str(Path(r)) for r in roots))
@@ -188,16 +186,15 @@ class ItemCache:
 
     def put(self, i: int, item: dict[str, torch.Tensor]) -> None:
         """Keep item ``i`` (its ``occ_gt`` / ``psd_gt`` are the raster's first two channels)."""
-        bev = item["bev"].numpy()
-        fields = {k: v.numpy() for k, v in item.items() if k not in ("bev", "occ_gt", "psd_gt")}
+        fields, bits = item_to_rows(item)
         if self._arrays is None:
-            self._bev_shape = bev.shape
+            self._bev_shape = tuple(item["bev"].shape)
             self._arrays = {k: np.zeros((self.n,) + v.shape, dtype=v.dtype) for k, v in fields.items()}
-            self._arrays["bits"] = np.zeros((self.n, (bev.size + 7) // 8), dtype=np.uint8)
+            self._arrays["bits"] = np.zeros((self.n, (item["bev"].numel() + 7) // 8), dtype=np.uint8)
         for k, v in fields.items():
             self._arrays[k][i] = v
-        if ((bev == 0) | (bev == 1)).all():
-            self._arrays["bits"][i] = np.packbits(bev.astype(bool), axis=None)
+        if bits is not None:
+            self._arrays["bits"][i] = bits
         else:
             self._raw_bev[i] = item["bev"].clone()
         self._filled[i] = True
