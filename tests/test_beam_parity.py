@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import copy
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pytest
@@ -195,7 +195,7 @@ def _selectors(planner, feats, config=SelectionConfig(), pre_test=True):
 
 
 def test_the_array_beam_gives_the_reference_candidates_at_batch_one(planner, inputs):
-    cfg = planner.beam.config
+    cfg = replace(planner.beam.config, bound=False)  # the reference searches to the end
     new, ref = BeamDecoder(planner.model, cfg), _ReferenceBeam(planner.model, cfg)
     levels = set()
     for level, f in inputs:
@@ -212,7 +212,7 @@ def test_the_array_beam_gives_the_reference_candidates_on_a_batch(planner, input
     and with ``clear_first`` selectors, so that both tests prune."""
     model = copy.copy(planner.model)  # the same network; the flag on this instance only
     model.decode_live_only = live_only
-    cfg = BeamConfig(width=8, branch=3, first_branch=3, max_segments=8)
+    cfg = BeamConfig(width=8, branch=3, first_branch=3, max_segments=8, bound=False)
     feats = [f for _, f in inputs]
     bev, target = torch.cat([f["bev"] for f in feats]), torch.cat([f["target_pose"] for f in feats])
     sel_cfg = SelectionConfig(clear_first=live_only)
@@ -221,3 +221,43 @@ def test_the_array_beam_gives_the_reference_candidates_on_a_batch(planner, input
     ref = _ReferenceBeam(model, cfg).decode(bev, target, _selectors(planner, feats, sel_cfg, False), scene=scene)
     for a, b in zip(new, ref):
         _same(a, b)
+
+
+class _CountingModel:
+    """``model`` whose ``decode`` calls are counted (the beam's segment steps)."""
+
+    def __init__(self, model):
+        self._model, self.calls = model, 0
+
+    def __getattr__(self, name):
+        return getattr(self._model, name)
+
+    def decode(self, *args, **kwargs):
+        self.calls += 1
+        return self._model.decode(*args, **kwargs)
+
+
+@pytest.mark.parametrize("clear_first", [False, True])
+def test_the_bound_keeps_the_selected_path_and_ends_the_search_early(planner, inputs, clear_first):
+    """The bounded beam selects what the full search selects, in fewer segment steps."""
+    sel_cfg = SelectionConfig(clear_first=clear_first)
+    full_cfg = replace(planner.beam.config, bound=False)
+    steps_full = steps_bound = 0
+    for _, f in inputs:
+        scene = planner.model.encode(f["bev"], f["target_pose"])
+        counts = []
+        best = []
+        for cfg in (full_cfg, planner.beam.config):
+            model = _CountingModel(planner.model)
+            beam = BeamDecoder(planner.model, cfg)
+            beam.model = model
+            best.append(beam.decode(f["bev"], f["target_pose"], _selectors(planner, [f], sel_cfg), scene=scene)[0][0])
+            counts.append(model.calls)
+        a, b = best
+        assert [s.gear for s in a.path.segments] == [s.gear for s in b.path.segments]
+        for s, t in zip(a.path.segments, b.path.segments):
+            assert np.abs(s.poses - t.poses).max() <= POSE_TOL
+        assert counts[1] <= counts[0]
+        steps_full += counts[0]
+        steps_bound += counts[1]
+    assert steps_bound < 0.8 * steps_full  # most scenes park well before the segment budget

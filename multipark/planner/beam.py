@@ -38,6 +38,17 @@ so pruning by the keys as known (an untested chain's its parent's), testing the 
 not yet tested (and a few next ones, :data:`TEST_AHEAD`) and pruning again until every kept
 chain is tested keeps exactly the chains, in the same order, that testing every new segment
 first would keep. The chains pruned untested are never tested.
+
+Bound (``BeamConfig.bound``, on by default): once a scene has a stopped chain that is safe, at
+the target and clear (the best a chain can be in the selection's order, short of its score), a
+live chain can only be selected over it with a larger log-probability, and a chain's
+log-probability only falls as it grows. So after each step the live chains that are unsafe or
+whose log-probability is already below that chain's are dropped, and the decoding ends when no
+live chain is left. The selected path is the one the full search selects (a dropped chain and
+every chain it kept out of the beam rank below the bounding chain at every step, so they never
+change what ranks above it); the other candidates are the chains kept when the decoding ended,
+and their scores (a softmax over the candidates) are over those. Measured:
+``benchmarks/bench_latency.py``.
 """
 
 from __future__ import annotations
@@ -67,6 +78,7 @@ class BeamConfig:
     miss_penalty: float = 100.0  # [log-prob] for a stopped chain away from the target (+ its error in m)
     max_step: float = 0.25  # [m] dense integration step of the segments
     max_segments: int | None = 12  # segments per chain; None: the model's N_s (the rollout's limit)
+    bound: bool = True  # drop the live chains that can no longer be selected (module docstring); same selection
 
     def __post_init__(self) -> None:
         for name in ("width", "branch", "first_branch", "max_segments"):
@@ -156,6 +168,8 @@ class BeamDecoder:
             d = self.model.decode(scene, torch.as_tensor(starts, dtype=bev.dtype, device=bev.device))
             grown = self._grow(chains, d, cols, store, step, selectors, targets)
             chains = self.prune(grown, store, step, selectors)
+            if cfg.bound:
+                chains = self.bounded(chains, store, selectors)
         return [self._ranked(chains, i, store, selectors[i], targets[i]) for i in range(b)]
 
     def _first(self, d: dict[str, torch.Tensor], store: SegmentStore, steps: int) -> Chains:
@@ -278,6 +292,30 @@ class BeamDecoder:
                 sel = selectors[i]
                 safe[i, k] = sel.packed_safe(*store.packed(step, grown.history[i, k, step]), clear=sel.prunes_by_clear)
                 pending[i, k] = False
+
+    def bounded(self, chains: Chains, store: SegmentStore, selectors: Sequence[CandidateSelector]) -> Chains:
+        """``chains`` without the live chains that can no longer be selected (module docstring, *Bound*).
+
+        The bounding chain of a scene is its most probable stopped chain that is safe and at the
+        target, if it is clear too (:meth:`CandidateSelector.paths_safe` with ``clear``; with
+        ``clear_first`` the pruning test was that one already). Kept chains stay in their order,
+        the dropped slots move last.
+        """
+        done = chains.used & ~chains.alive & chains.safe & (chains.miss == 0.0)
+        live = chains.used & chains.alive
+        if not (done.any(axis=1) & live.any(axis=1)).any():
+            return chains
+        drop = np.zeros_like(live)
+        for i in np.flatnonzero(done.any(axis=1) & live.any(axis=1)):
+            k = int(np.flatnonzero(done[i])[np.argmax(chains.logp[i][done[i]])])
+            sel = selectors[i]
+            if not sel.prunes_by_clear and not sel.path_safe(Path(store.path_segments(chains.history[i, k])), clear=True):
+                continue  # a clear chain may still rank above it
+            drop[i] = live[i] & (~chains.safe[i] | (chains.logp[i] < chains.logp[i, k]))
+        if not drop.any():
+            return chains
+        kept = chains.with_(used=chains.used & ~drop, alive=chains.alive & ~drop)
+        return kept.take(np.argsort(~kept.used, axis=1, kind="stable"))
 
     def _ranked(self, chains: Chains, i: int, store: SegmentStore, selector: CandidateSelector,
                 target: np.ndarray) -> list[Candidate]:
