@@ -33,12 +33,19 @@ DIFFICULTIES = ("normal", "complex", "extreme")
 
 
 def _configs(beams: str) -> list[tuple[str, dict]]:
+    """``WIDTHxBRANCH[xSEGMENTS][+WIDTHxBRANCHxSEGMENTS]`` items: a beam without retry, or with one (the ``+`` part)."""
     out = [("rollout", {})]
     for item in filter(None, beams.split(",")):
-        w, b, *n = (int(v) for v in item.lower().split("x"))
-        kw = {"width": w, "branch": b, **({"max_segments": n[0]} if n else {})}
+        first, *again = item.lower().split("+")
+        w, b, *n = (int(v) for v in first.split("x"))
+        kw = {"width": w, "branch": b, **({"max_segments": n[0]} if n else {}), "retry_width": None}
         segs = kw.get("max_segments", BeamConfig.max_segments)
-        out.append((f"beam {w} x {b}, {segs} segments", kw))
+        label = f"beam {w} x {b}, {segs} segments"
+        if again:
+            rw, rb, rn = (int(v) for v in again[0].split("x"))
+            kw.update(retry_width=rw, retry_branch=rb, retry_segments=rn)
+            label += f"; retry {rw} x {rb}, {rn} segments"
+        out.append((label, kw))
     return out
 
 
@@ -62,8 +69,10 @@ def _run(difficulty: str, checkpoint: str | None, n: int, seed: int, beams: str,
             t0 = time.perf_counter()
             plans.append(planner.plan(s))
             times.append((time.perf_counter() - t0) * 1000.0)
-        m = evaluate(scenes, PlanFile(planner="multipark", plans=plans), progress=False)["overall"]
+        ev = evaluate(scenes, PlanFile(planner="multipark", plans=plans), progress=False)
+        m = ev["overall"]
         rows.append({"difficulty": difficulty, "config": label, "succ": m["succ_rate"], "coll": m["coll_rate"],
+                     "parallel": ev["by_slot_type"].get("parallel", {}).get("succ_rate", float("nan")),
                      "median_ms": float(np.median(times)), "p95_ms": float(np.percentile(times, 95))})
     return rows
 
@@ -74,7 +83,8 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=60, help="scenes per difficulty")
     ap.add_argument("--seed", type=int, default=2024, help="scene seed (not the test suites' 1001)")
     ap.add_argument("--beams", default="16x4x8,8x3,16x4,32x5",
-                    help="beam sizes WIDTHxBRANCH[xSEGMENTS], comma-separated (segments: default of BeamConfig)")
+                    help="beam sizes WIDTHxBRANCH[xSEGMENTS][+WIDTHxBRANCHxSEGMENTS], comma-separated (segments: "
+                         "default of BeamConfig; the + part: the retry's sizes, none without it)")
     ap.add_argument("--top-k", type=int, default=4, help="first-segment branches per gear")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--out", default="")
@@ -99,12 +109,16 @@ def main() -> None:
              f"- Scenes: {args.n} per difficulty, generated with seed {args.seed}, mixed slot types "
              "(a tuning set: not the fixed test suites).",
              "- Cells: success rate / collision rate / median ms / p95 ms of the whole `plan` per scene.", "",
-             "| decoding | " + " | ".join(DIFFICULTIES) + " |", "|---|" + "---|" * len(DIFFICULTIES)]
+             "- Last column: the success rate of the parallel slots alone (about a third of each level's scenes).", "",
+             "| decoding | " + " | ".join(DIFFICULTIES) + " | parallel slots (normal / complex / extreme) |",
+             "|---|" + "---|" * (len(DIFFICULTIES) + 1)]
     for label in labels:
         cells = []
         for d in DIFFICULTIES:
             r = next(x for x in rows if x["difficulty"] == d and x["config"] == label)
             cells.append(f"{r['succ']:.3f} / {r['coll']:.3f} / {r['median_ms']:.0f} / {r['p95_ms']:.0f}")
+        cells.append(" / ".join(f"{next(x for x in rows if x['difficulty'] == d and x['config'] == label)['parallel']:.2f}"
+                                for d in DIFFICULTIES))
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     text = "\n".join(lines) + "\n"
     print(text)

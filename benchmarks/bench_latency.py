@@ -9,7 +9,10 @@ Rows:
 
 - MultiPark rollout, ``top_k 1``: the paper's two chains (forward-first, backward-first), argmax;
 - MultiPark rollout, ``top_k 4``: eight chains (the rollout with the planner's default branching);
-- MultiPark default: beam decoding (width 16, branch 4, up to 12 segments), safety selection;
+- MultiPark default: beam decoding with the default :class:`~multipark.planner.beam.BeamConfig`
+  (its bound, and its wider retry for the scenes the first search leaves unsettled), safety selection;
+  ``--also FILE …`` adds this row on other scene files (the complex and extreme suites: tight scenes
+  take the retry, so they plan slower);
 - ParkingE2E: greedy token-by-token decoding, with ``--parkinge2e PATH`` (no checkpoint is shipped;
   the row is skipped with a note without one); likewise TransParking (``--transparking``) and OnlyReg
   (``--onlyreg``), the other models of the benchmark's Table II, rows only when given.
@@ -80,6 +83,17 @@ class _NetworkClock:
         object.__setattr__(obj, name, timed)
 
 
+def _beam_label() -> str:
+    """The default beam's sizes, in words."""
+    from multipark.planner.beam import BeamConfig
+
+    c = BeamConfig()
+    text = f"beam {c.width} x {c.branch}, {c.max_segments} segments"
+    if c.retry_width is not None:
+        text += f"; retry {c.retry_width} x {c.retry_branch}, {c.retry_segments} segments, where unsettled"
+    return text + ("; bounded" if c.bound else "")
+
+
 def _planner(checkpoint, runtime: str, decoding: str, top_k: int):
     """A learned planner; runtime ``torch-fp32`` is torch with the encoder's bfloat16 autocast off (as exported)."""
     from multipark.planner.learned import LearnedPlanner
@@ -126,6 +140,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--parkinge2e", default=None, help="ParkingE2E checkpoint (no row without one)")
     ap.add_argument("--transparking", default=None, help="TransParking checkpoint (optional row)")
     ap.add_argument("--onlyreg", default=None, help="OnlyReg checkpoint (optional row)")
+    ap.add_argument("--also", type=Path, nargs="*", default=[],
+                    help="more scene files (e.g. the complex and extreme suites): a MultiPark-default row each")
     ap.add_argument("--out", type=Path, default=None, help="Markdown file to write (e.g. docs/benchmarks/latency.md)")
     args = ap.parse_args(argv)
 
@@ -137,10 +153,18 @@ def main(argv: list[str] | None = None) -> int:
     pinned = pin_one_cpu()
     torch.set_num_threads(1)
     scenes, data = _scenes(args.scenes, args.n)
+    sets = {"main": scenes}
     ckpt = args.checkpoint or DEFAULT_CHECKPOINT
     rows = [("MultiPark rollout, top_k 1 (the paper's two chains)", ckpt, "rollout", 1),
             ("MultiPark rollout, top_k 4 (8 chains)", ckpt, "rollout", 4),
-            ("MultiPark default (beam 16 x 4, 12 segments)", ckpt, "beam", 4)]
+            (f"MultiPark default ({_beam_label()})", ckpt, "beam", 4)]
+    also = []
+    for path in args.also:
+        extra, what = _scenes(path, args.n)
+        sets[str(path)] = extra
+        label = f"MultiPark default, on {path.stem}"
+        also.append((label, ckpt, "beam", 4, str(path)))
+        data += f"; *{label}*: {what}"
     notes = []
     for name, label, path, required in (("parkinge2e", "ParkingE2E (greedy tokens)", args.parkinge2e, True),
                                         ("transparking", "TransParking (greedy lockstep streams)", args.transparking,
@@ -156,10 +180,11 @@ def main(argv: list[str] | None = None) -> int:
     bf16 = any(getattr(_planner(path, "torch", "rollout", 1).model_config, "encoder_bf16", False)
                for _, path, *_ in rows)
     runtimes = ("torch", "torch-fp32", "onnx") if bf16 else ("torch", "onnx")
-    for label, path, decoding, top_k in rows:
+    rows = [(*r, "main") for r in rows] + also
+    for label, path, decoding, top_k, which in rows:
         for runtime in runtimes:
             planner = _planner(path, runtime, decoding, top_k)
-            results[label, runtime] = _time(planner, scenes, args.warmup)
+            results[label, runtime] = _time(planner, sets[which], args.warmup)
             r = results[label, runtime]
             sys.stderr.write(f"{label} [{runtime}]: plan {_stat(r['plan'])} ms, network {_stat(r['net'])} ms\n")
 

@@ -62,6 +62,8 @@ def test_extreme_plan_numbers_are_refused(capsys, tmp_path):
     (["plan", "s.json", "--out", "p.json", "--beam-segments", "1000000"], "at most 64"),
     (["plan", "s.json", "--out", "p.json", "--top-k", "100000"], "at most 64"),
     (["plan", "s.json", "--out", "p.json", "--beam-width", "100000"], "at most 256"),
+    (["plan", "s.json", "--out", "p.json", "--beam-retry", "1000x6x16"], "within 1..256"),
+    (["plan", "s.json", "--out", "p.json", "--beam-retry", "wide"], "WIDTHxBRANCHxSEGMENTS"),
     (["expert", "s.json", "--out", "p.json", "--workers", "100000"], "at most 256"),
     (["expert", "s.json", "--out", "p.json", "--time-limit", "1e300"], "at most 3600"),
     (["dataset", "--out", "d", "--scenes", "1" + "0" * 21], "at most 1000000"),

@@ -57,6 +57,10 @@ def add_learned_options(p) -> None:
     p.add_argument("--beam-segments", type=int_within(1, MAX_BEAM_SEGMENTS), default=BeamConfig.max_segments,
                    help="beam decoding: most segments per chain, possibly more than the model was trained with "
                         f"(default: {BeamConfig.max_segments})")
+    p.add_argument("--beam-retry", type=beam_sizes, default=_default_retry(),
+                   help="beam decoding: WIDTHxBRANCHxSEGMENTS of the wider second search for the scenes the first "
+                        "leaves without a safe, clear path to the target, or 'none' (default: "
+                        f"{_default_retry()})")
     p.add_argument("--perception-errors", nargs="?", const="perception_errors", metavar="CONFIG",
                    help="raster mode: corrupt the rasters the planner sees as a perception stack would "
                         "(dropped and shifted obstacles, jittered slots, missing markings; a noise config, "
@@ -69,6 +73,29 @@ def add_learned_options(p) -> None:
                    help="what runs the network: 'torch', or 'onnx': its ONNX export on ONNX Runtime with --threads "
                         "intra-op threads (exported on first use into a cache folder; --checkpoint may also be a "
                         "folder written by multipark export; needs pip install multipark[onnx]) (default: torch)")
+
+
+def _default_retry() -> str:
+    return "none" if BeamConfig.retry_width is None else \
+        f"{BeamConfig.retry_width}x{BeamConfig.retry_branch}x{BeamConfig.retry_segments}"
+
+
+def beam_sizes(text: str) -> tuple[int, int, int] | None:
+    """``WIDTHxBRANCHxSEGMENTS`` (each within the CLI's limits) → a tuple, or ``None`` for ``none``."""
+    import argparse
+
+    if text.strip().lower() == "none":
+        return None
+    parts = text.lower().split("x")
+    try:
+        w, b, n = (int(v) for v in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxBRANCHxSEGMENTS such as 48x6x16, or none; got {text!r}") \
+            from None
+    for name, v, hi in (("width", w, MAX_BEAM_WIDTH), ("branch", b, MAX_TOP_K), ("segments", n, MAX_BEAM_SEGMENTS)):
+        if not 1 <= v <= hi:
+            raise argparse.ArgumentTypeError(f"retry {name} must be within 1..{hi}, got {v}")
+    return w, b, n
 
 
 def learned_planner_from_args(args, scenes: list, scenes_file: str) -> tuple[object, dict]:
@@ -86,7 +113,10 @@ def learned_planner_from_args(args, scenes: list, scenes_file: str) -> tuple[obj
 
     torch.set_num_threads(args.threads)
     ckpt = args.checkpoint or DEFAULT_CHECKPOINT
-    beam = BeamConfig(width=args.beam_width, branch=args.beam_branch, max_segments=args.beam_segments)
+    retry = getattr(args, "beam_retry", beam_sizes(_default_retry()))
+    beam = BeamConfig(width=args.beam_width, branch=args.beam_branch, max_segments=args.beam_segments,
+                      retry_width=retry[0] if retry else None, **({"retry_branch": retry[1],
+                                                                  "retry_segments": retry[2]} if retry else {}))
     errors = load_noise_config(args.perception_errors) if args.perception_errors else None
     runtime = getattr(args, "runtime", "torch")
     try:  # InputError: not a usable checkpoint
@@ -112,7 +142,10 @@ def learned_planner_from_args(args, scenes: list, scenes_file: str) -> tuple[obj
     if hasattr(planner, "sensor"):  # camera mode: the images' rig and look
         settings["camera"] = {"rig": str(planner.planner.model_config.camera_rig), "seed": args.camera_seed}
     if planner.decoding == "beam":
-        settings["beam"] = {"width": beam.width, "branch": beam.branch, "max_segments": beam.max_segments}
+        settings["beam"] = {"width": beam.width, "branch": beam.branch, "max_segments": beam.max_segments,
+                            "retry": None if beam.retry_width is None else
+                            {"width": beam.retry_width, "branch": beam.retry_branch,
+                             "max_segments": beam.retry_segments}}
     return planner, settings
 
 

@@ -49,12 +49,20 @@ every chain it kept out of the beam rank below the bounding chain at every step,
 change what ranks above it); the other candidates are the chains kept when the decoding ended,
 and their scores (a softmax over the candidates) are over those. Measured:
 ``benchmarks/bench_latency.py``.
+
+Retry (``BeamConfig.retry_width`` and after): a scene whose best candidate is not *settled* —
+safe, at the target and clear on the raster, as above — is searched again with a wider beam
+(``retry_width`` chains, ``retry_branch`` queries, ``retry_segments`` segments), on the same
+encoding; of the two searches' best candidates the one first in the selection's order is taken
+(the first search's on a tie) with its search's other candidates. Scenes the first search
+settles cost no more; tight scenes get the wider search. The sizes were chosen on a tuning set
+(seed 3030; ``benchmarks/bench_beam.py``, its output in ``docs/benchmarks/beam.md``).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 import torch
@@ -79,9 +87,21 @@ class BeamConfig:
     max_step: float = 0.25  # [m] dense integration step of the segments
     max_segments: int | None = 12  # segments per chain; None: the model's N_s (the rollout's limit)
     bound: bool = True  # drop the live chains that can no longer be selected (module docstring); same selection
+    # a second, wider search for the scenes the first leaves unsettled (module docstring, *Retry*); None: none
+    retry_width: int | None = 48
+    retry_branch: int = 6
+    retry_segments: int | None = 16
+
+    def retry(self) -> BeamConfig | None:
+        """The wider search's config, or ``None`` without one."""
+        if self.retry_width is None:
+            return None
+        return replace(self, width=self.retry_width, branch=self.retry_branch, max_segments=self.retry_segments,
+                       retry_width=None)
 
     def __post_init__(self) -> None:
-        for name in ("width", "branch", "first_branch", "max_segments"):
+        for name in ("width", "branch", "first_branch", "max_segments", "retry_width", "retry_branch",
+                     "retry_segments"):
             if getattr(self, name) is not None and getattr(self, name) < 1:
                 raise ValueError(f"beam.{name} must be at least 1, got {getattr(self, name)}")
 
@@ -99,6 +119,24 @@ def supports_beam(model: torch.nn.Module) -> bool:
 
 
 TEST_AHEAD = 0.25  # share of the width past it whose untested chains each pruning round tests as well (speed only)
+
+
+def _selection_key(cand: Candidate, selector: CandidateSelector, target: np.ndarray) -> tuple:
+    """``(not safe, not at the target, not clear, miss)`` of one candidate: the selection's order before the score."""
+    r = selector.report(cand, target)
+    return not r.safe, not r.reaches, not r.clear, selector.miss(cand.path.final_pose(), target)
+
+
+def _scene_rows(scene: dict, rows: list[int], batch: int) -> dict:
+    """The scenes ``rows`` of an encoding: every array whose first axis is the batch, indexed; the rest as is."""
+    out = {}
+    for k, v in scene.items():
+        if isinstance(v, torch.Tensor) and v.dim() > 0 and v.shape[0] == batch:
+            v = v[torch.as_tensor(rows, dtype=torch.long)]
+        elif isinstance(v, np.ndarray) and v.ndim > 0 and v.shape[0] == batch:
+            v = v[np.asarray(rows)]
+        out[k] = v
+    return out
 
 
 def _numpy(d: dict[str, torch.Tensor], name: str) -> np.ndarray:
@@ -119,8 +157,9 @@ class BeamDecoder:
         if not supports_beam(model):
             raise BeamError(f"beam decoding needs a segment-query model (MultiPark), not {type(model).__name__}")
         pad = model.config.pad_index
-        if config.first_branch > pad or config.branch > pad:
-            raise BeamError(f"beam branch and first_branch must be at most {pad} (the queries per gear)")
+        if config.first_branch > pad or config.branch > pad or (config.retry_width is not None
+                                                                 and config.retry_branch > pad):
+            raise BeamError(f"beam branch, first_branch and retry_branch must be at most {pad} (the queries per gear)")
         self.model = model
         self.config = config
 
@@ -146,11 +185,31 @@ class BeamDecoder:
             Per scene, up to ``width`` candidates (ego frame) best first; ``score`` is the
             softmax of the chains' log-probabilities over the scene's candidates.
         """
+        scene = self.model.encode(bev, target_pose) if scene is None else scene
+        out = self._search(bev, target_pose, selectors, scene)
+        wide = self.config.retry()
+        if wide is None:
+            return out
+        targets = target_pose.double().cpu().numpy()
+        firsts = [_selection_key(c[0], sel, t) if c else None for c, sel, t in zip(out, selectors, targets)]
+        hard = [i for i, k in enumerate(firsts) if k is None or k[:4] != (False, False, False, 0.0)]
+        if not hard:
+            return out
+        index = torch.as_tensor(hard, dtype=torch.long)
+        again = BeamDecoder(self.model, wide)._search(bev[index], target_pose[index], [selectors[i] for i in hard],
+                                                      _scene_rows(scene, hard, bev.shape[0]))
+        for i, cands in zip(hard, again):
+            if cands and (firsts[i] is None or _selection_key(cands[0], selectors[i], targets[i])[:4] < firsts[i][:4]):
+                out[i] = cands
+        return out
+
+    def _search(self, bev: torch.Tensor, target_pose: torch.Tensor, selectors: list[CandidateSelector],
+                scene: dict[str, torch.Tensor]) -> list[list[Candidate]]:
+        """One beam search of :meth:`decode` with this decoder's sizes (no retry)."""
         cfg, mcfg = self.config, self.model.config
         b = bev.shape[0]
         steps = cfg.max_segments or mcfg.n_segments
         targets = target_pose.double().cpu().numpy()
-        scene = self.model.encode(bev, target_pose) if scene is None else scene
         store = SegmentStore()
         d = self.model.decode(scene, bev.new_zeros(b, 1, 3))
         chains = self.prune(self._first(d, store, steps), store, 0, selectors)
