@@ -35,7 +35,7 @@ def _selectors(model, n: int, occ: np.ndarray | None = None) -> list[CandidateSe
 def test_beam_chains_alternate_gears_join_and_fit_the_beam():
     model = _model()
     b = synthetic_batch(model.config, 3)
-    cfg = BeamConfig(width=5, branch=2, first_branch=3)
+    cfg = BeamConfig(width=5, branch=2, first_branch=3, retry_width=None)
     out = BeamDecoder(model, cfg).decode(b["bev"], b["target_pose"], _selectors(model, 3))
     assert len(out) == 3
     for cands in out:
@@ -58,7 +58,8 @@ def test_an_unpruned_beam_contains_every_rollout_chain():
     ref = model.generate(b["bev"], b["target_pose"], top_k=k)
     # branch 1: a chain may stop or continue with its best valid query, so the rollout's choice is
     # always among the two; a width above 2k * 2^(N_s - 1) never prunes
-    beam = BeamDecoder(model, BeamConfig(width=1000, branch=1, first_branch=k, max_segments=None))
+    beam = BeamDecoder(model, BeamConfig(width=1000, branch=1, first_branch=k, max_segments=None, bound=False,
+                                         retry_width=None))
     out = beam.decode(b["bev"], b["target_pose"], _selectors(model, 2))
     for i in range(2):
         found = [[(s.gear, len(s.poses)) for s in c.path.segments] for c in out[i]]
@@ -127,7 +128,7 @@ def test_beam_decoding_steers_around_an_obstacle_the_rollout_hits():
     for x0 in (1.0, 3.0, -4.0):
         occ = ((c[..., 0] >= x0) & (c[..., 0] <= x0 + 1.0) & (np.abs(c[..., 1]) <= 1.5)).astype(np.float32)
         sels = _selectors(model, 2, occ)
-        beam = BeamDecoder(model, BeamConfig(width=8, branch=3, first_branch=4))
+        beam = BeamDecoder(model, BeamConfig(width=8, branch=3, first_branch=4, retry_width=None))
         out = beam.decode(b["bev"], b["target_pose"], sels)
         ref = model.generate(b["bev"], b["target_pose"], top_k=4)
         for i in range(2):
