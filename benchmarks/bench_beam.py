@@ -42,9 +42,10 @@ def _configs(beams: str) -> list[tuple[str, dict]]:
         segs = kw.get("max_segments", BeamConfig.max_segments)
         label = f"beam {w} x {b}, {segs} segments"
         if again:
-            rw, rb, rn = (int(v) for v in again[0].split("x"))
-            kw.update(retry_width=rw, retry_branch=rb, retry_segments=rn)
-            label += f"; retry {rw} x {rb}, {rn} segments"
+            sizes, *flag = again[0].split(":")
+            rw, rb, rn = (int(v) for v in sizes.split("x"))
+            kw.update(retry_width=rw, retry_branch=rb, retry_segments=rn, retry_unclear=flag != ["reach"])
+            label += f"; retry {rw} x {rb}, {rn} segments" + (" unless at the target" if flag == ["reach"] else "")
         out.append((label, kw))
     return out
 
@@ -84,7 +85,8 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=2024, help="scene seed (not the test suites' 1001)")
     ap.add_argument("--beams", default="16x4x8,8x3,16x4,32x5",
                     help="beam sizes WIDTHxBRANCH[xSEGMENTS][+WIDTHxBRANCHxSEGMENTS], comma-separated (segments: "
-                         "default of BeamConfig; the + part: the retry's sizes, none without it)")
+                         "default of BeamConfig; the + part: the retry's sizes, none without it; a :reach suffix retries "
+                         "only scenes without a safe path to the target, clear or not)")
     ap.add_argument("--top-k", type=int, default=4, help="first-segment branches per gear")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--out", default="")

@@ -63,6 +63,7 @@ class _NetworkClock:
 
     def __init__(self, model) -> None:
         self.ms = 0.0
+        self.calls = 0
         if hasattr(model, "graphs"):  # ONNX Runtime: every session run
             self._wrap(model.graphs, "run")
         else:
@@ -79,6 +80,7 @@ class _NetworkClock:
                 return inner(*args, **kwargs)
             finally:
                 self.ms += (time.perf_counter() - t0) * 1000.0
+                self.calls += 1
 
         object.__setattr__(obj, name, timed)
 
@@ -109,15 +111,16 @@ def _time(planner, scenes: list, warmup: int) -> dict:
     clock = _NetworkClock(planner.model)
     for s in scenes[:warmup]:
         planner.plan(s)
-    plan_ms, net_ms, ends = [], [], []
+    plan_ms, net_ms, ends, calls = [], [], [], []
     for s in scenes:
-        clock.ms = 0.0
+        clock.ms, clock.calls = 0.0, 0
         t0 = time.perf_counter()
         p = planner.plan(s)
         plan_ms.append((time.perf_counter() - t0) * 1000.0)
         net_ms.append(clock.ms)
+        calls.append(clock.calls)
         ends.append((tuple(g.gear for g in p.path.segments), p.path.segments[-1].poses[-1].copy()) if p.ok else None)
-    return {"plan": plan_ms, "net": net_ms, "ends": ends}
+    return {"plan": plan_ms, "net": net_ms, "ends": ends, "calls": calls}
 
 
 def _stat(v: list[float]) -> str:
@@ -189,14 +192,16 @@ def main(argv: list[str] | None = None) -> int:
             sys.stderr.write(f"{label} [{runtime}]: plan {_stat(r['plan'])} ms, network {_stat(r['net'])} ms\n")
 
     lines = ["| planner | torch plan | torch network | ORT plan | ORT network | ORT speed-up (plan / network) "
-             "| same path as torch float32 | same choice as torch |", "|---|---|---|---|---|---|---|---|"]
+             "| same path as torch float32 | same choice as torch | ORT network calls per plan (median / max) |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for label, *_ in rows:
         t, o = results[label, "torch"], results[label, "onnx"]
         f32 = results.get((label, "torch-fp32"), t)
         up = (f"{np.median(t['plan']) / np.median(o['plan']):.2f}x / "
               f"{np.median(t['net']) / max(np.median(o['net']), 1e-9):.2f}x")
         lines.append(f"| {label} | {_stat(t['plan'])} | {_stat(t['net'])} | {_stat(o['plan'])} | {_stat(o['net'])} "
-                     f"| {up} | {_same(f32['ends'], o['ends'], 1e-3):.0%} | {_same(t['ends'], o['ends'], 0.05):.0%} |")
+                     f"| {up} | {_same(f32['ends'], o['ends'], 1e-3):.0%} | {_same(t['ends'], o['ends'], 0.05):.0%} "
+                     f"| {np.median(o['calls']):.0f} / {max(o['calls'])} |")
     e2e = [lab for lab, *_ in rows if lab.startswith("ParkingE2E")]
     if e2e:
         for runtime in ("torch", "onnx"):
@@ -214,7 +219,9 @@ def main(argv: list[str] | None = None) -> int:
         "its float32 export. *Same path as torch float32*: scenes where ONNX Runtime selects a path with the same "
         "gears and final pose (within 1 mm / 1 mrad) as torch with the bfloat16 autocast off (the network the "
         "export holds; timed too, not shown); *same choice as torch*: the same against torch as shipped, "
-        "within 5 cm / 0.05 rad (bfloat16 rounding moves the chunks a little, and sometimes the choice).", "",
+        "within 5 cm / 0.05 rad (bfloat16 rounding moves the chunks a little, and sometimes the choice). "
+        "*Network calls*: ONNX Runtime session runs per plan (the encoder, then one per decoding step: the "
+        "beam's segment steps, ParkingE2E's tokens).", "",
         *lines, "",
         *[f"- {n}" for n in notes], *([""] if notes else []),
         f"- machine: {cpu_name()}, {platform.system()} {platform.release()}, {pinned}, "

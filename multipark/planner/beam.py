@@ -53,7 +53,8 @@ and their scores (a softmax over the candidates) are over those. Measured:
 Retry (``BeamConfig.retry_width`` and after): a scene whose best candidate is not *settled* —
 safe, at the target and clear on the raster, as above — is searched again with a wider beam
 (``retry_width`` chains, ``retry_branch`` queries, ``retry_segments`` segments), on the same
-encoding; of the two searches' best candidates the one first in the selection's order is taken
+encoding (with ``retry_unclear`` off, only a scene without a safe path to the target, clear or
+not); of the two searches' best candidates the one first in the selection's order is taken
 (the first search's on a tie) with its search's other candidates. Scenes the first search
 settles cost no more; tight scenes get the wider search. The sizes were chosen on a tuning set
 (seed 3030; ``benchmarks/bench_beam.py``, its output in ``docs/benchmarks/beam.md``).
@@ -79,7 +80,7 @@ from multipark.planner.selection import CandidateSelector
 class BeamConfig:
     """Sizes and penalties of the beam (module docstring)."""
 
-    width: int = 16  # chains kept per scene after each segment
+    width: int = 8  # chains kept per scene after each segment (the retry widens it where needed)
     branch: int = 4  # best valid queries of its gear a chain may continue with
     first_branch: int = 4  # first-segment queries per gear
     unsafe_penalty: float = 1000.0  # [log-prob] for a chain that fails the selector's safety test
@@ -91,6 +92,7 @@ class BeamConfig:
     retry_width: int | None = 48
     retry_branch: int = 6
     retry_segments: int | None = 16
+    retry_unclear: bool = True  # retry a safe path to the target that is not clear as well (else only the others)
 
     def retry(self) -> BeamConfig | None:
         """The wider search's config, or ``None`` without one."""
@@ -192,7 +194,8 @@ class BeamDecoder:
             return out
         targets = target_pose.double().cpu().numpy()
         firsts = [_selection_key(c[0], sel, t) if c else None for c, sel, t in zip(out, selectors, targets)]
-        hard = [i for i, k in enumerate(firsts) if k is None or k[:4] != (False, False, False, 0.0)]
+        settled = (False, False, False, 0.0) if self.config.retry_unclear else (False, False)
+        hard = [i for i, k in enumerate(firsts) if k is None or k[:len(settled)] != settled]
         if not hard:
             return out
         index = torch.as_tensor(hard, dtype=torch.long)
