@@ -195,7 +195,7 @@ def _selectors(planner, feats, config=SelectionConfig(), pre_test=True):
 
 
 def test_the_array_beam_gives_the_reference_candidates_at_batch_one(planner, inputs):
-    cfg = replace(planner.beam.config, bound=False)  # the reference searches to the end
+    cfg = replace(planner.beam.config, bound=False, retry_width=None)  # the reference: one search, to the end
     new, ref = BeamDecoder(planner.model, cfg), _ReferenceBeam(planner.model, cfg)
     levels = set()
     for level, f in inputs:
@@ -212,7 +212,7 @@ def test_the_array_beam_gives_the_reference_candidates_on_a_batch(planner, input
     and with ``clear_first`` selectors, so that both tests prune."""
     model = copy.copy(planner.model)  # the same network; the flag on this instance only
     model.decode_live_only = live_only
-    cfg = BeamConfig(width=8, branch=3, first_branch=3, max_segments=8, bound=False)
+    cfg = BeamConfig(width=8, branch=3, first_branch=3, max_segments=8, bound=False, retry_width=None)
     feats = [f for _, f in inputs]
     bev, target = torch.cat([f["bev"] for f in feats]), torch.cat([f["target_pose"] for f in feats])
     sel_cfg = SelectionConfig(clear_first=live_only)
@@ -241,13 +241,14 @@ class _CountingModel:
 def test_the_bound_keeps_the_selected_path_and_ends_the_search_early(planner, inputs, clear_first):
     """The bounded beam selects what the full search selects, in fewer segment steps."""
     sel_cfg = SelectionConfig(clear_first=clear_first)
-    full_cfg = replace(planner.beam.config, bound=False)
+    bound_cfg = replace(planner.beam.config, retry_width=None)  # one search each
+    full_cfg = replace(bound_cfg, bound=False)
     steps_full = steps_bound = 0
     for _, f in inputs:
         scene = planner.model.encode(f["bev"], f["target_pose"])
         counts = []
         best = []
-        for cfg in (full_cfg, planner.beam.config):
+        for cfg in (full_cfg, bound_cfg):
             model = _CountingModel(planner.model)
             beam = BeamDecoder(planner.model, cfg)
             beam.model = model

@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from multipark.bev.raster import BEVExtentWarning
-from multipark.planner.beam import BeamConfig, BeamDecoder, _scene_rows, _selection_key
+from multipark.planner.beam import BeamConfig, BeamDecoder, _scene_rows
 from multipark.planner.learned import LearnedPlanner
 from multipark.planner.selection import CandidateSelector
 from multipark.planner.start_check import start_overlaps
@@ -35,6 +35,12 @@ def batch(planner):
 
 def _selectors(planner, bev):
     return [CandidateSelector(b[0].numpy(), planner.bev, planner.vehicle) for b in bev]
+
+
+def _selection_key(cand, selector: CandidateSelector, target: np.ndarray) -> tuple:
+    """``(not safe, not at the target, not clear, miss)`` of one candidate, tested afresh."""
+    r = selector.report(cand, target)
+    return not r.safe, not r.reaches, not r.clear, selector.miss(cand.path.final_pose(), target)
 
 
 def _settled(key) -> bool:

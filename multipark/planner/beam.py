@@ -123,12 +123,6 @@ def supports_beam(model: torch.nn.Module) -> bool:
 TEST_AHEAD = 0.25  # share of the width past it whose untested chains each pruning round tests as well (speed only)
 
 
-def _selection_key(cand: Candidate, selector: CandidateSelector, target: np.ndarray) -> tuple:
-    """``(not safe, not at the target, not clear, miss)`` of one candidate: the selection's order before the score."""
-    r = selector.report(cand, target)
-    return not r.safe, not r.reaches, not r.clear, selector.miss(cand.path.final_pose(), target)
-
-
 def _scene_rows(scene: dict, rows: list[int], batch: int) -> dict:
     """The scenes ``rows`` of an encoding: every array whose first axis is the batch, indexed; the rest as is."""
     out = {}
@@ -188,27 +182,27 @@ class BeamDecoder:
             softmax of the chains' log-probabilities over the scene's candidates.
         """
         scene = self.model.encode(bev, target_pose) if scene is None else scene
-        out = self._search(bev, target_pose, selectors, scene)
+        out, firsts = self._search(bev, target_pose, selectors, scene)
         wide = self.config.retry()
         if wide is None:
             return out
-        targets = target_pose.double().cpu().numpy()
-        firsts = [_selection_key(c[0], sel, t) if c else None for c, sel, t in zip(out, selectors, targets)]
         settled = (False, False, False, 0.0) if self.config.retry_unclear else (False, False)
         hard = [i for i, k in enumerate(firsts) if k is None or k[:len(settled)] != settled]
         if not hard:
             return out
         index = torch.as_tensor(hard, dtype=torch.long)
-        again = BeamDecoder(self.model, wide)._search(bev[index], target_pose[index], [selectors[i] for i in hard],
-                                                      _scene_rows(scene, hard, bev.shape[0]))
-        for i, cands in zip(hard, again):
-            if cands and (firsts[i] is None or _selection_key(cands[0], selectors[i], targets[i])[:4] < firsts[i][:4]):
+        again, keys = BeamDecoder(self.model, wide)._search(bev[index], target_pose[index],
+                                                            [selectors[i] for i in hard],
+                                                            _scene_rows(scene, hard, bev.shape[0]))
+        for i, cands, key in zip(hard, again, keys):
+            if key is not None and (firsts[i] is None or key < firsts[i]):
                 out[i] = cands
         return out
 
     def _search(self, bev: torch.Tensor, target_pose: torch.Tensor, selectors: list[CandidateSelector],
-                scene: dict[str, torch.Tensor]) -> list[list[Candidate]]:
-        """One beam search of :meth:`decode` with this decoder's sizes (no retry)."""
+                scene: dict[str, torch.Tensor]) -> tuple[list[list[Candidate]], list[tuple | None]]:
+        """One beam search of :meth:`decode` with this decoder's sizes (no retry): per scene its ranked
+        candidates, and the best one's ``(not safe, not at the target, not clear, miss)`` (``None`` without any)."""
         cfg, mcfg = self.config, self.model.config
         b = bev.shape[0]
         steps = cfg.max_segments or mcfg.n_segments
@@ -232,7 +226,8 @@ class BeamDecoder:
             chains = self.prune(grown, store, step, selectors)
             if cfg.bound:
                 chains = self.bounded(chains, store, selectors)
-        return [self._ranked(chains, i, store, selectors[i], targets[i]) for i in range(b)]
+        ranked = [self._ranked(chains, i, store, selectors[i], targets[i]) for i in range(b)]
+        return [r[0] for r in ranked], [r[1] for r in ranked]
 
     def _first(self, d: dict[str, torch.Tensor], store: SegmentStore, steps: int) -> Chains:
         """The first segments: each scene's ``first_branch`` best queries of each gear, forward first."""
@@ -380,12 +375,17 @@ class BeamDecoder:
         return kept.take(np.argsort(~kept.used, axis=1, kind="stable"))
 
     def _ranked(self, chains: Chains, i: int, store: SegmentStore, selector: CandidateSelector,
-                target: np.ndarray) -> list[Candidate]:
-        """Scene ``i``'s chains as candidates ranked by ``selector``: the segment budget is spent, chains end here."""
+                target: np.ndarray) -> tuple[list[Candidate], tuple | None]:
+        """Scene ``i``'s chains as candidates ranked by ``selector`` (the segment budget is spent, chains end
+        here), and the best one's selection key before the score (:meth:`_search`)."""
         n = int(chains.used[i].sum())
         lp = chains.logp[i, :n]
         score = np.exp(lp - lp.max())
         score /= score.sum()
         cands = [Candidate(float(s), Path(store.path_segments(chains.history[i, k]))) for k, s in enumerate(score)]
-        order, _ = selector.rank(cands, target, passed=chains.safe[i, :n])
-        return [cands[j] for j in order]
+        if not cands:
+            return [], None
+        order, reports = selector.rank(cands, target, passed=chains.safe[i, :n])
+        r = reports[order[0]]
+        key = (not r.safe, not r.reaches, not r.clear, selector.miss(cands[order[0]].path.final_pose(), target))
+        return [cands[j] for j in order], key
