@@ -28,6 +28,7 @@ import numpy as np  # noqa: E402
 from machine import cpu_name  # noqa: E402  (benchmarks/machine.py, beside this script)
 
 from multipark.planner.beam import BeamConfig  # noqa: E402
+from multipark.planner.selection import SelectionConfig  # noqa: E402
 
 DIFFICULTIES = ("normal", "complex", "extreme")
 
@@ -36,6 +37,7 @@ def _configs(beams: str) -> list[tuple[str, dict]]:
     """``WIDTHxBRANCH[xSEGMENTS][+WIDTHxBRANCHxSEGMENTS]`` items: a beam without retry, or with one (the ``+`` part)."""
     out = [("rollout", {})]
     for item in filter(None, beams.split(",")):
+        item, cf = (item[:-3], True) if item.lower().endswith("@cf") else (item, False)
         first, *again = item.lower().split("+")
         w, b, *n = (int(v) for v in first.split("x"))
         kw = {"width": w, "branch": b, **({"max_segments": n[0]} if n else {}), "retry_width": None}
@@ -44,8 +46,13 @@ def _configs(beams: str) -> list[tuple[str, dict]]:
         if again:
             sizes, *flag = again[0].split(":")
             rw, rb, rn = (int(v) for v in sizes.split("x"))
-            kw.update(retry_width=rw, retry_branch=rb, retry_segments=rn, retry_unclear=flag != ["reach"])
-            label += f"; retry {rw} x {rb}, {rn} segments" + (" unless at the target" if flag == ["reach"] else "")
+            kw.update(retry_width=rw, retry_branch=rb, retry_segments=rn, retry_unclear="reach" not in flag,
+                      retry_takes_unclear="clear" not in flag)
+            label += (f"; retry {rw} x {rb}, {rn} segments" + (" unless at the target" if "reach" in flag else "")
+                      + (", taken only when clear" if "clear" in flag else ""))
+        if cf:
+            kw["clear_first"] = True
+            label += "; clear first (--clear-first)"
         out.append((label, kw))
     return out
 
@@ -64,7 +71,10 @@ def _run(difficulty: str, checkpoint: str | None, n: int, seed: int, beams: str,
     rows = []
     for label, kw in _configs(beams):
         decoding = "rollout" if not kw else "beam"
-        planner = LearnedPlanner(checkpoint, top_k=top_k, decoding=decoding, beam_config=BeamConfig(**kw))
+        kw = dict(kw)
+        selection = SelectionConfig(clear_first=kw.pop("clear_first", False))
+        planner = LearnedPlanner(checkpoint, top_k=top_k, decoding=decoding, beam_config=BeamConfig(**kw),
+                                 selection_config=selection)
         times, plans = [], []
         for s in scenes:
             t0 = time.perf_counter()
@@ -86,7 +96,8 @@ def main() -> None:
     ap.add_argument("--beams", default="16x4x8,8x3,16x4,32x5",
                     help="beam sizes WIDTHxBRANCH[xSEGMENTS][+WIDTHxBRANCHxSEGMENTS], comma-separated (segments: "
                          "default of BeamConfig; the + part: the retry's sizes, none without it; a :reach suffix retries "
-                         "only scenes without a safe path to the target, clear or not)")
+                         "only scenes without a safe path to the target, clear or not; :clear takes the retry's path "
+                         "only when it is clear; a trailing @cf ranks and prunes clear first, as plan --clear-first)")
     ap.add_argument("--top-k", type=int, default=4, help="first-segment branches per gear")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--out", default="")

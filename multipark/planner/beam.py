@@ -54,7 +54,7 @@ Retry (``BeamConfig.retry_width`` and after): a scene whose best candidate is no
 safe, at the target and clear on the raster, as above — is searched again with a wider beam
 (``retry_width`` chains, ``retry_branch`` queries, ``retry_segments`` segments), on the same
 encoding (with ``retry_unclear`` off, only a scene without a safe path to the target, clear or
-not); of the two searches' best candidates the one first in the selection's order is taken
+not); of the two searches' best candidates (with ``retry_takes_unclear`` off, the retry's only when clear) the one first in the selection's order is taken
 (the first search's on a tie) with its search's other candidates. Scenes the first search
 settles cost no more; tight scenes get the wider search. The sizes were chosen on a tuning set
 (seed 3030; ``benchmarks/bench_beam.py``, its output in ``docs/benchmarks/beam.md``).
@@ -93,6 +93,7 @@ class BeamConfig:
     retry_branch: int = 6
     retry_segments: int | None = 16
     retry_unclear: bool = True  # retry a safe path to the target that is not clear as well (else only the others)
+    retry_takes_unclear: bool = True  # take the retry's best even when it is not clear (if better); else only clear
 
     def retry(self) -> BeamConfig | None:
         """The wider search's config, or ``None`` without one."""
@@ -195,7 +196,9 @@ class BeamDecoder:
                                                             [selectors[i] for i in hard],
                                                             _scene_rows(scene, hard, bev.shape[0]))
         for i, cands, key in zip(hard, again, keys):
-            if key is not None and (firsts[i] is None or key < firsts[i]):
+            if key is None or not (self.config.retry_takes_unclear or key[:3] == (False, False, False)):
+                continue
+            if firsts[i] is None or key < firsts[i]:
                 out[i] = cands
         return out
 
