@@ -9,6 +9,7 @@ import torch
 from multipark.model import LossConfig, build_anchors, build_criterion, build_model, build_targets
 from multipark.planner.camera_planner import CameraPipeline, CameraPlanner
 from multipark.planner.camera_sensor import CameraSensor
+from multipark.planner.selection import SelectionConfig
 from multipark.training import TrainConfig
 from multipark.training.step import compute_losses, train_step
 from multipark.training.validation import validate
@@ -98,7 +99,8 @@ def test_a_camera_mode_baseline_trains_from_the_images_and_reads_no_occ_or_psd(n
 def test_a_camera_mode_baseline_checkpoint_plans_from_an_observation(name, rig_file, tmp_path):
     path = tmp_path / f"{name}.pt"
     _trained_checkpoint(path, camera_config(rig_file, **KINDS[name]))
-    planner = CameraPlanner(path, top_k=1, decoding="rollout")
+    # untrained: its paths may fail the safe test; the planner returns them here rather than give up
+    planner = CameraPlanner(path, top_k=1, decoding="rollout", selection_config=SelectionConfig(refuse_unsafe=False))
     assert planner.name == f"{name}-camera" and planner.decoding == "rollout"
     scene = simple_scene()
     obs = CameraSensor(planner.model_config.camera_rig).observe(scene)

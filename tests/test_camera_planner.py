@@ -12,6 +12,7 @@ import torch
 from multipark.bev.raster import BEVExtentWarning
 from multipark.camera.jpeg import jpeg_round_trip
 from multipark.camera.renderer import Renderer
+from multipark.planner.selection import SelectionConfig
 from multipark.data.features import build_features
 from multipark.io.errors import InputError
 from multipark.model import build_model
@@ -24,6 +25,8 @@ from multipark.training import TrainConfig
 from tests.camera_helpers import write_tiny_rig
 from tests.helpers import simple_scene
 from tests.test_model_batches import tiny_config
+
+KEEP_UNSAFE = SelectionConfig(refuse_unsafe=False)  # the tiny untrained network's paths may fail the safe test
 
 
 def _save(path, model_config) -> None:
@@ -82,7 +85,7 @@ def test_the_sensor_renders_deterministic_images_of_the_rig(tmp_path):
 
 
 def test_camera_planner_plans_from_the_observation_alone(camera_ckpt):
-    planner = CameraPlanner(camera_ckpt, top_k=2)
+    planner = CameraPlanner(camera_ckpt, top_k=2, selection_config=KEEP_UNSAFE)
     scene = simple_scene()
     obs = CameraSensor(planner.model_config.camera_rig).observe(scene)
     # the pipeline hands the planner only what the sensor returned: reading the scene fails
@@ -160,7 +163,7 @@ def test_the_factory_picks_the_mode_and_the_raster_planner_refuses_camera_checkp
 def test_the_pipeline_pickles_for_worker_processes(camera_ckpt):
     import pickle
 
-    pipeline = learned_planner(camera_ckpt, top_k=2)
+    pipeline = learned_planner(camera_ckpt, top_k=2, selection_config=KEEP_UNSAFE)
     scene = simple_scene()
     before = pipeline.plan(scene)
     after = pickle.loads(pickle.dumps(pipeline)).plan(scene)

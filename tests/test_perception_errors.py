@@ -66,7 +66,7 @@ def test_plan_cli_with_perception_errors_and_with_a_camera_checkpoint(tmp_path, 
     _save(cam, tiny_config(input_mode="camera", camera_rig=str(write_tiny_rig(tmp_path)), camera_channels=(8, 8, 16),
                            camera_features=8, n_segments=3))
     assert main(["plan", str(scenes), "--checkpoint", str(cam), "--out", str(out), "--no-progress",
-                 "--camera-seed", "2"]) == 0
+                 "--camera-seed", "2", "--keep-unsafe"]) == 0  # untrained: its paths may fail the safe test
     pf = json.loads(out.read_text())
     assert pf["planner"] == "multipark-camera" and pf["camera"]["seed"] == 2
     assert any(p["ok"] for p in pf["plans"])

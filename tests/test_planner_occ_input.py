@@ -16,7 +16,7 @@ import torch
 from multipark.model.build import build_model
 from multipark.planner import learned
 from multipark.planner.learned import LearnedPlanner
-from multipark.planner.selection import OCC_THRESHOLD
+from multipark.planner.selection import OCC_THRESHOLD, SelectionConfig
 from multipark.training.config import TrainConfig
 from tests.helpers import simple_scene
 from tests.test_model_batches import tiny_config
@@ -55,7 +55,8 @@ def _plan_with_occ_variants(planner: LearnedPlanner, monkeypatch) -> tuple[list[
 
 @pytest.mark.parametrize("decoding", ["beam", "rollout"])
 def test_a_method_without_occ_input_never_selects_on_the_occ_raster(tmp_path, monkeypatch, decoding):
-    planner = LearnedPlanner(_checkpoint(tmp_path / "goalstatus.pt", use_occ=False), decoding=decoding, top_k=4)
+    planner = LearnedPlanner(_checkpoint(tmp_path / "goalstatus.pt", use_occ=False), decoding=decoding, top_k=4,
+                             selection_config=SelectionConfig(refuse_unsafe=False))  # untrained: keep its paths
     assert planner.name == "goalstatus" and planner.occ_source == "head"
     seen, plans, feats = _plan_with_occ_variants(planner, monkeypatch)
     assert len(seen) == 3, "one selector per plan"  # (rollout: the untrained model offers several candidates)

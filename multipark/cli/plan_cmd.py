@@ -46,6 +46,9 @@ def add_learned_options(p) -> None:
                    help="with --selection safety: rank (and prune the beam) by a one-cell margin before anything "
                         "else, so a path kept a cell away from every occupied cell beats one that parks closer "
                         "(fewer avoidable grazes, fewer parked scenes; docs/benchmarks/selection.md)")
+    p.add_argument("--keep-unsafe", action="store_true",
+                   help="with --selection safety: return the best path even when every candidate fails the safe "
+                        "test on the planner's raster (default: give up on that scene, ok: false)")
     p.add_argument("--decoding", choices=("auto", "beam", "rollout"), default="auto",
                    help="how candidates are decoded: 'beam' tries several queries at every segment and keeps "
                         "the chains that stay clear of the OCC raster (MultiPark-type models only); 'rollout' is "
@@ -119,9 +122,10 @@ def learned_planner_from_args(args, scenes: list, scenes_file: str) -> tuple[obj
                                                                   "retry_segments": retry[2]} if retry else {}))
     errors = load_noise_config(args.perception_errors) if args.perception_errors else None
     runtime = getattr(args, "runtime", "torch")
+    selection_config = SelectionConfig(clear_first=args.clear_first, refuse_unsafe=not getattr(args, "keep_unsafe", False))
     try:  # InputError: not a usable checkpoint
         planner = learned_planner(ckpt, top_k=args.top_k, selection=args.selection, decoding=args.decoding,
-                                  beam_config=beam, selection_config=SelectionConfig(clear_first=args.clear_first),
+                                  beam_config=beam, selection_config=selection_config,
                                   perception_errors=errors, perception_seed=args.perception_seed,
                                   camera_seed=args.camera_seed, runtime=runtime)
     except FileNotFoundError:
@@ -136,6 +140,7 @@ def learned_planner_from_args(args, scenes: list, scenes_file: str) -> tuple[obj
             raise InputError(f"{why}; checkpoint {ckpt}", file=scenes_file, scene=s.id, field="vehicle")
     settings = {"checkpoint": str(ckpt), "top_k": args.top_k, "selection": args.selection,
                 "decoding": planner.decoding, **({"clear_first": True} if args.clear_first else {}),
+                **({"keep_unsafe": True} if getattr(args, "keep_unsafe", False) else {}),
                 **({"runtime": "onnx"} if runtime == "onnx" else {})}
     if errors is not None and errors.enabled:
         settings["perception_errors"] = {**errors.to_dict(), "seed": args.perception_seed}

@@ -39,7 +39,7 @@ from multipark.planner.beam import BeamConfig, BeamDecoder, supports_beam
 from multipark.planner.camera_sensor import CameraSensor
 from multipark.planner.learned import DEFAULT_CHECKPOINT, _to_world, check_planner_options, load_runtime_model
 from multipark.planner.observation import CameraObservation
-from multipark.planner.selection import OCC_THRESHOLD, CandidateSelector, SelectionConfig
+from multipark.planner.selection import OCC_THRESHOLD, CandidateSelector, SelectionConfig, unsafe_refusal
 from multipark.planner.start_check import vehicle_mismatch
 from multipark.scenes.model import Scene
 
@@ -144,12 +144,15 @@ class CameraPlanner:
             else:
                 plans[i] = Plan(scene_id=obs.scene_id, ok=False, error=why)
         if todo:
-            cands_all, _ = self.candidates([self.inputs(observations[i]) for i in todo])
-            for i, cands in zip(todo, cands_all):
+            cands_all, occ = self.candidates([self.inputs(observations[i]) for i in todo])
+            for i, cands, o in zip(todo, cands_all, occ):
                 obs = observations[i]
+                sel = CandidateSelector(o, self.bev, self.vehicle, self.selection_config)
+                why = unsafe_refusal(cands[:self.max_candidates], sel, self.selection) if cands else None
                 cands = [_to_world(np.asarray(obs.start, dtype=float), c) for c in cands[:self.max_candidates]]
-                plans[i] = (Plan(scene_id=obs.scene_id, ok=True, path=cands[0].path, candidates=cands[1:]) if cands
-                            else Plan(scene_id=obs.scene_id, ok=False, error="the model predicted no segment"))
+                plans[i] = (Plan(scene_id=obs.scene_id, ok=True, path=cands[0].path, candidates=cands[1:])
+                            if cands and why is None else
+                            Plan(scene_id=obs.scene_id, ok=False, error=why or "the model predicted no segment"))
         dt = (time.perf_counter() - t0) * 1000.0 / max(len(observations), 1)
         for p in plans:
             p.time_ms = dt

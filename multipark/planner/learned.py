@@ -20,7 +20,7 @@ from multipark.model.load import load_model
 from multipark.plan import Candidate, Plan, Segment
 from multipark.plan import Path as PlanPath
 from multipark.planner.beam import BeamConfig, BeamDecoder, supports_beam
-from multipark.planner.selection import OCC_THRESHOLD, SELECTIONS, CandidateSelector, SelectionConfig
+from multipark.planner.selection import OCC_THRESHOLD, SELECTIONS, CandidateSelector, SelectionConfig, unsafe_refusal
 from multipark.planner.start_check import start_overlaps, vehicle_mismatch
 from multipark.scenes.model import Scene
 from multipark.training.perception_noise import NoiseConfig, PerceptionNoise
@@ -184,31 +184,34 @@ class LearnedPlanner:
         """The safety ranking of one scene on :meth:`selection_occ`."""
         return CandidateSelector(self.selection_occ(feats, occ_logits), self.bev, self.vehicle, self.selection_config)
 
-    def _order(self, cands: list[Candidate], feats: dict[str, torch.Tensor],
-               occ_logits: torch.Tensor | None = None) -> list[Candidate]:
-        """``cands`` (ego frame) in the order of ``self.selection``."""
-        if self.selection == "score" or len(cands) < 2:
-            return cands
-        order, _ = self._selector(feats, occ_logits).rank(cands, feats["target_pose"][0].cpu().numpy())
-        return [cands[i] for i in order]
-
-    @torch.no_grad()
     def candidates(self, feats: list[dict[str, torch.Tensor]]) -> list[list[Candidate]]:
         """Per scene, its non-empty candidates in the ego frame of its start, best first."""
+        return self.ranked(feats)[0]
+
+    @torch.no_grad()
+    def ranked(self, feats: list[dict[str, torch.Tensor]]) -> tuple[list[list[Candidate]], list[CandidateSelector]]:
+        """:meth:`candidates`, and each scene's selector (the raster its candidates were tested on)."""
         from multipark.model.paths import rollout_paths
 
         bev = torch.cat([f["bev"] for f in feats])
         target = torch.cat([f["target_pose"] for f in feats])
         scene = self.model.encode(bev, target) if self.occ_source == "head" else None  # its OCC head, then decoding
         heads = [None] * len(feats) if scene is None else list(scene["occ_logits"])
+        selectors = [self._selector(f, h) for f, h in zip(feats, heads)]
         if self.beam is not None:
-            out = self.beam.decode(bev, target, [self._selector(f, h) for f, h in zip(feats, heads)], scene=scene)
+            out = self.beam.decode(bev, target, selectors, scene=scene)
             if self.selection == "score":
                 out = [sorted(c, key=lambda x: -x.score) for c in out]
-            return [[c for c in cands if c.path.segments] for cands in out]
+            return [[c for c in cands if c.path.segments] for cands in out], selectors
         out = self.model.generate(bev, target, top_k=self.top_k, scene=scene)
-        return [self._order([c for c in rollout_paths(out, b) if c.path.segments], f, h)
-                for b, (f, h) in enumerate(zip(feats, heads))]
+        result = []
+        for b, sel in enumerate(selectors):
+            cands = [c for c in rollout_paths(out, b) if c.path.segments]
+            if self.selection == "safety" and len(cands) > 1:
+                order, _ = sel.rank(cands, target[b].double().cpu().numpy())
+                cands = [cands[i] for i in order]
+            result.append(cands)
+        return result, selectors
 
     def vehicle_problem(self, scene: Scene) -> str | None:
         """Why ``scene``'s vehicle is not the one the network was trained for, or ``None``."""
@@ -241,11 +244,13 @@ class LearnedPlanner:
                     feats.append(f)
             if why is not None:
                 plans[i] = Plan(scene_id=scene.id, ok=False, error=why)
-        for i, cands in zip(todo, self.candidates(feats) if feats else []):
+        ranked, selectors = self.ranked(feats) if feats else ([], [])
+        for i, cands, sel in zip(todo, ranked, selectors):
             scene = scenes[i]
+            why = unsafe_refusal(cands[:self.max_candidates], sel, self.selection)
             cands = [_to_world(np.asarray(scene.start, dtype=float), c) for c in cands[:self.max_candidates]]
-            if not cands:
-                plans[i] = Plan(scene_id=scene.id, ok=False, error="the model predicted no segment")
+            if not cands or why is not None:
+                plans[i] = Plan(scene_id=scene.id, ok=False, error=why or "the model predicted no segment")
                 continue
             plans[i] = Plan(scene_id=scene.id, ok=True, path=cands[0].path, candidates=cands[1:])
         dt = (time.perf_counter() - t0) * 1000.0 / max(len(scenes), 1)

@@ -156,6 +156,7 @@ class SelectionConfig:
     reach_long: float = 0.4  # [m]
     reach_lat: float = 0.25  # [m]
     reach_yaw: float = 0.087  # [rad], 5 degrees
+    refuse_unsafe: bool = True  # the planner gives up (ok: false) when its best path fails the safe test
 
 
 @dataclass(frozen=True)
@@ -357,3 +358,16 @@ class CandidateSelector:
             return ((not r.clear,) + order) if self.config.clear_first else order
 
         return sorted(range(len(cands)), key=key), reports
+
+
+UNSAFE_REFUSAL = "no candidate is collision-free on the occupancy raster the planner sees"
+
+
+def unsafe_refusal(cands: Sequence[Candidate], selector: CandidateSelector, selection: str) -> str | None:
+    """Why a planner gives up on ranked ``cands`` (ego frame): with the safety selection and
+    ``SelectionConfig.refuse_unsafe``, when the best fails :meth:`CandidateSelector.path_safe` on the
+    raster the planner tested (then none passes: the ranking puts safe ones first); else ``None``.
+    A car stops rather than drive a path its own perception says collides."""
+    if selection != "safety" or not cands or not selector.config.refuse_unsafe:
+        return None
+    return None if selector.path_safe(cands[0].path) else UNSAFE_REFUSAL
