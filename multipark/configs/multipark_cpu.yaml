@@ -2,10 +2,13 @@
 #   multipark train --config multipark_cpu --out runs/multipark --export multipark/assets/multipark_default.pt
 # builds the default dataset (multipark/configs/dataset_default.yaml) and the validation set when
 # missing, then trains in 2 data-parallel processes of 1 CPU thread each (global batch 16, batches
-# grouped by path length): 18000 steps of teacher forcing (the minutes: multipark/assets/MODEL_CARD.md).
-# No argmax finetuning by default: 300 stage-2 steps lowered the success of an earlier checkpoint
-# on the seed-2024 tuning set (complex 0.83 -> 0.75, collisions 0.07 -> 0.15; overall 0.78 -> 0.76);
-# stage2_steps: 300 trains them.
+# grouped by path length): 18000 steps of teacher forcing, then 300 steps of argmax finetuning
+# (stage 2: the outcome losses on the model's own rollout; the minutes: multipark/assets/MODEL_CARD.md).
+# Stage 2 was chosen on two tuning sets (seeds 2024 and 3030, 100 mixed scenes per level each, never
+# the fixed suites; benchmarks/bench_beam.py, docs/benchmarks/stage2_tuning.md): with it the default planner
+# parks 0.935 / 0.69 of the complex / extreme scenes against 0.92 / 0.66, the rollout 0.56 / 0.31
+# against 0.54 / 0.30 (within the sets' noise, every figure in its favour); on an earlier checkpoint
+# 300 steps had lowered the success instead. stage2_steps: 0 is the ablation "w/o argmax finetuning".
 # Every field is documented in multipark/training/config.py, multipark/training/data_spec.py,
 # multipark/model/config.py, multipark/model/loss_config.py and multipark/training/perception_noise.py.
 data:
@@ -87,7 +90,7 @@ processes: 2               # data-parallel processes (docs/benchmarks/train.md)
 num_workers: 0
 length_grouping: 10        # batches of similar path lengths: 4.2 instead of 6.6 decoded contexts per sample (multipark/training/batching.py)
 stage1_steps: 18000
-stage2_steps: 0            # > 0: argmax finetuning (the card compares 300); 0 = "w/o argmax finetuning"
+stage2_steps: 300          # argmax finetuning (header); 0 = "w/o argmax finetuning"
 lr: 0.0005
 stage2_lr: 0.0001
 min_lr_ratio: 0.05
