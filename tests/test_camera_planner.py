@@ -12,7 +12,6 @@ import torch
 from multipark.bev.raster import BEVExtentWarning
 from multipark.camera.jpeg import jpeg_round_trip
 from multipark.camera.renderer import Renderer
-from multipark.planner.selection import SelectionConfig
 from multipark.data.features import build_features
 from multipark.io.errors import InputError
 from multipark.model import build_model
@@ -21,6 +20,7 @@ from multipark.planner.camera_sensor import CameraSensor
 from multipark.planner.factory import learned_planner
 from multipark.planner.learned import LearnedPlanner
 from multipark.planner.observation import OBSERVATION_FIELDS, CameraObservation
+from multipark.planner.selection import SelectionConfig
 from multipark.training import TrainConfig
 from tests.camera_helpers import write_tiny_rig
 from tests.helpers import simple_scene
