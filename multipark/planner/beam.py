@@ -54,10 +54,11 @@ Retry (``BeamConfig.retry_width`` and after): a scene whose best candidate is no
 safe, at the target and clear on the raster, as above — is searched again with a wider beam
 (``retry_width`` chains, ``retry_branch`` queries, ``retry_segments`` segments), on the same
 encoding (with ``retry_unclear`` off, only a scene without a safe path to the target, clear or
-not); of the two searches' best candidates (with ``retry_takes_unclear`` off, the retry's only when clear) the one first in the selection's order is taken
-(the first search's on a tie) with its search's other candidates. Scenes the first search
-settles cost no more; tight scenes get the wider search. The sizes were chosen on a tuning set
-(seed 3030; ``benchmarks/bench_beam.py``, its output in ``docs/benchmarks/beam.md``).
+not). Of the two searches' best candidates the one first in the selection's order is taken (the
+first search's on a tie; with ``retry_takes_unclear`` off, the retry's only when it is clear),
+with its search's other candidates. Scenes the first search settles cost no more; tight scenes
+get the wider search. The sizes were chosen on a tuning set (seed 3030;
+``benchmarks/bench_beam.py``, its output in ``docs/benchmarks/beam.md``).
 """
 
 from __future__ import annotations

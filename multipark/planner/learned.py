@@ -189,15 +189,19 @@ class LearnedPlanner:
         return self.ranked(feats)[0]
 
     @torch.no_grad()
-    def ranked(self, feats: list[dict[str, torch.Tensor]]) -> tuple[list[list[Candidate]], list[CandidateSelector]]:
-        """:meth:`candidates`, and each scene's selector (the raster its candidates were tested on)."""
+    def ranked(self, feats: list[dict[str, torch.Tensor]]) -> tuple[list[list[Candidate]],
+                                                                    list[CandidateSelector | None]]:
+        """:meth:`candidates`, and each scene's selector (the raster its candidates were tested on;
+        ``None`` for the rollout with the score selection, which tests nothing)."""
         from multipark.model.paths import rollout_paths
 
         bev = torch.cat([f["bev"] for f in feats])
         target = torch.cat([f["target_pose"] for f in feats])
         scene = self.model.encode(bev, target) if self.occ_source == "head" else None  # its OCC head, then decoding
         heads = [None] * len(feats) if scene is None else list(scene["occ_logits"])
-        selectors = [self._selector(f, h) for f, h in zip(feats, heads)]
+        # the beam tests every segment; the rollout's candidates are only tested to rank them (safety selection)
+        needed = self.beam is not None or self.selection == "safety"
+        selectors = [self._selector(f, h) if needed else None for f, h in zip(feats, heads)]
         if self.beam is not None:
             out = self.beam.decode(bev, target, selectors, scene=scene)
             if self.selection == "score":
