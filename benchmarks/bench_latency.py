@@ -1,4 +1,4 @@
-"""Planning latency, torch against ONNX Runtime, batch 1 on one thread (issue 15; the paper's Table II).
+"""Planning latency, torch against ONNX Runtime, batch 1 on one thread (the paper's Table II).
 
 For each planner row and each runtime the same scenes are planned one at a time (``plan(scene)``,
 batch 1), after ``--warmup`` scenes; per scene the whole plan is timed (rasterising, the network,

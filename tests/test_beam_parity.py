@@ -1,4 +1,4 @@
-"""The array beam search against the per-chain one it replaced (issue 15): the same candidates, in the same order.
+"""The array beam search against the per-chain one it replaced: the same candidates, in the same order.
 
 :class:`_ReferenceBeam` is the beam decoder as it was before the search ran on arrays (commit
 b685191, ``multipark/planner/beam.py``): one ``_Chain`` object per chain, ``chunk_to_poses`` per
