@@ -226,7 +226,7 @@ class CellFootprintChecker:
         if not self.any or len(p) == 0:
             return np.zeros(shape, dtype=bool)
         out = np.zeros(len(p), dtype=bool)
-        near = np.arange(len(p)) if self._discs is None else np.flatnonzero(self._near_discs(p))
+        near = np.arange(len(p)) if self._discs is None else np.flatnonzero(self._disc_tests(p)[0])
         if self._coarse is not None:
             near = near[self._coarse._hits(p[near])]
         out[near] = self._hits(p[near])
@@ -261,10 +261,6 @@ class CellFootprintChecker:
             near = near[self._coarse._hits(p[near])]
         out[group[near[self._hits(p[near])]]] = True
         return out
-
-    def _near_discs(self, p: np.ndarray) -> np.ndarray:
-        """Whether the distance pre-test (class docstring) leaves each of ``(N, 3)`` poses uncleared → ``(N,)``."""
-        return self._disc_tests(p)[0]
 
     def _disc_tests(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The distance pre-test at ``(N, 3)`` poses: ``(N,)`` not cleared, ``(N,)`` a sure hit (:meth:`any_hits`)."""

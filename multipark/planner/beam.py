@@ -391,5 +391,6 @@ class BeamDecoder:
             return [], None
         order, reports = selector.rank(cands, target, passed=chains.safe[i, :n])
         r = reports[order[0]]
-        key = (not r.safe, not r.reaches, not r.clear, selector.miss(cands[order[0]].path.final_pose(), target))
+        key = (not r.safe, not r.reaches, not r.clear,
+               float(selector.miss_of(r.long_offset, r.lat_offset, r.yaw_offset, r.reaches)))
         return [cands[j] for j in order], key

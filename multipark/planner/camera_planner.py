@@ -105,9 +105,15 @@ class CameraPlanner:
         """Why ``obs`` is not planned at all (another vehicle than the network's), or ``None``."""
         return vehicle_mismatch(obs.vehicle, self.vehicle)
 
-    @torch.no_grad()
     def candidates(self, inputs: list[dict[str, torch.Tensor]]) -> tuple[list[list[Candidate]], list[np.ndarray]]:
         """Per observation, its non-empty candidates (ego frame) best first, and the perceived OCC."""
+        cands, occ, _ = self.ranked(inputs)
+        return cands, occ
+
+    @torch.no_grad()
+    def ranked(self, inputs: list[dict[str, torch.Tensor]]) -> tuple[list[list[Candidate]], list[np.ndarray],
+                                                                     list[CandidateSelector]]:
+        """:meth:`candidates`, and each observation's selector (on its perceived OCC)."""
         from multipark.model.paths import rollout_paths
 
         bev = torch.cat([f["bev"] for f in inputs])
@@ -120,7 +126,7 @@ class CameraPlanner:
             out = self.beam.decode(bev, target, selectors, scene=scene)
             if self.selection == "score":
                 out = [sorted(c, key=lambda x: -x.score) for c in out]
-            return [[c for c in cands if c.path.segments] for cands in out], occ
+            return [[c for c in cands if c.path.segments] for cands in out], occ, selectors
         gen = self.model.generate(bev, target, top_k=self.top_k, scene=scene)
         tgt = target.double().cpu().numpy()
         result = []
@@ -130,7 +136,7 @@ class CameraPlanner:
                 order, _ = sel.rank(cands, tgt[b])
                 cands = [cands[i] for i in order]
             result.append(cands)
-        return result, occ
+        return result, occ, selectors
 
     def plan_observations(self, observations: list[CameraObservation]) -> list[Plan]:
         """Plans (world frame) in one batched network call; ``time_ms`` is the batch time per observation."""
@@ -144,11 +150,10 @@ class CameraPlanner:
             else:
                 plans[i] = Plan(scene_id=obs.scene_id, ok=False, error=why)
         if todo:
-            cands_all, occ = self.candidates([self.inputs(observations[i]) for i in todo])
-            for i, cands, o in zip(todo, cands_all, occ):
+            cands_all, _, selectors = self.ranked([self.inputs(observations[i]) for i in todo])
+            for i, cands, sel in zip(todo, cands_all, selectors):
                 obs = observations[i]
-                sel = CandidateSelector(o, self.bev, self.vehicle, self.selection_config)
-                why = unsafe_refusal(cands[:self.max_candidates], sel, self.selection) if cands else None
+                why = unsafe_refusal(cands[:self.max_candidates], sel, self.selection)
                 cands = [_to_world(np.asarray(obs.start, dtype=float), c) for c in cands[:self.max_candidates]]
                 plans[i] = (Plan(scene_id=obs.scene_id, ok=True, path=cands[0].path, candidates=cands[1:])
                             if cands and why is None else

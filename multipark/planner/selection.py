@@ -301,11 +301,11 @@ class CandidateSelector:
 
     def misses(self, final_poses: np.ndarray, target: np.ndarray) -> np.ndarray:
         """:meth:`miss` of ``(N, 3)`` ego-frame final poses → ``(N,)``."""
-        lon, lat, yaw, reaches = self.endpoints(final_poses, target)
-        return np.where(reaches, 0.0, lon + lat + self.wheelbase * yaw)
+        return self.miss_of(*self.endpoints(final_poses, target))
 
-    def _miss(self, lon: float, lat: float, yaw: float, reaches: bool) -> float:
-        return 0.0 if reaches else lon + lat + self.wheelbase * yaw
+    def miss_of(self, lon, lat, yaw, reaches):
+        """The endpoint error [m] of given offsets (scalars or arrays, as :meth:`endpoints` gives them)."""
+        return np.where(reaches, 0.0, lon + lat + self.wheelbase * yaw)
 
     def report(self, cand: Candidate, target: np.ndarray, safe: bool | None = None,
                clear: bool | None = None) -> CandidateReport:
@@ -353,7 +353,7 @@ class CandidateSelector:
 
         def key(i: int) -> tuple:
             r = reports[i]
-            miss = self._miss(r.long_offset, r.lat_offset, r.yaw_offset, r.reaches)
+            miss = float(self.miss_of(r.long_offset, r.lat_offset, r.yaw_offset, r.reaches))
             order = (not r.safe, not r.reaches, not r.clear, miss, -cands[i].score)
             return ((not r.clear,) + order) if self.config.clear_first else order
 
