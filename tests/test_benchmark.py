@@ -285,3 +285,28 @@ def test_a_recorded_config_matches_up_to_new_fields_left_at_their_default():
     old["noise"]["gone_field"] = 1  # a field the current code no longer has
     assert not same_config(old, cfg)
     assert not same_config(None, cfg)
+
+
+def test_a_stage2_ablation_takes_its_stage1_from_the_full_run(root, capsys):
+    from multipark.benchmark.layout import Layout
+    from multipark.benchmark.report import _budget_lines, training_seconds
+    from multipark.benchmark.runs import resolve_runs
+    from multipark.benchmark.spec import load_spec
+
+    spec = tiny_spec(root, runs={"mp": {"base": "multipark_cpu"},
+                                 "mp_winner": {"base": "multipark_cpu",
+                                               "overrides": {"loss.outcome_modalities": "winner"}}},
+                     tables={"III": {"rows": {"all": "mp", "winner": "mp_winner"}}})
+    path, out = write_spec(root, spec), root / "out"
+    code, stdout, err = run_cli(capsys, "benchmark", "--config", path, "--out", out, "--train-only", "--no-progress")
+    assert code == 0, err
+    assert "mp_winner takes its stage 1 (3 steps) from mp" in stdout
+    mp, winner = out / "runs" / "mp", out / "runs" / "mp_winner"
+    assert (winner / "final.pt").exists() and (winner / "stage1_source.json").exists()
+    rows = {name: list(csv.DictReader((d / "train.csv").open())) for name, d in (("mp", mp), ("w", winner))}
+    assert [int(r["step"]) for r in rows["w"]] == [1, 2, 3, 4, 5]
+    assert rows["w"][:3] == rows["mp"][:3] and rows["w"][3]["loss"] != rows["mp"][3]["loss"]
+    assert 0 < training_seconds(winner) < training_seconds(mp)  # its own stage 2 only
+    loaded = load_spec(path)
+    lines = "\n".join(_budget_lines(loaded, list(dict.fromkeys(resolve_runs(loaded).values())), Layout(out)))
+    assert "done (stage 1 from `mp`)" in lines

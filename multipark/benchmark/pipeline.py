@@ -125,7 +125,7 @@ class Benchmark:
             sys.stdout.write(f"benchmark: [{i}/{len(self.todo)}] {run.name}{also}: {run.method}, "
                              f"{run.config.stage1_steps} + {run.config.stage2_steps} steps\n")
             if o.train:
-                self.runner.train(run)
+                self.runner.train(run, others=self.all_runs())
             if o.evaluate and self.layout.checkpoint(run.name).exists():
                 self.runner.evaluate_run(run, self.sets)
                 if run.name in self.drive:

@@ -54,18 +54,37 @@ def machine_facts(train_threads: list[int], plan_threads: int) -> list[str]:
 
 
 def training_seconds(run_dir: Path) -> float | None:
-    """Seconds of optimizer steps logged in ``train.csv`` (each row's ``sec_per_step`` times its steps)."""
+    """Seconds of optimizer steps logged in ``train.csv`` (each row's ``sec_per_step`` times its steps), the
+    steps another run took for this one (a shared stage 1: :func:`shared_stage1_step`) left out."""
+    from multipark.training.stage1_share import shared_stage1_step
+
     path = run_dir / "train.csv"
     if not path.exists():
         return None
     with path.open(newline="") as f:
         rows = list(csv.DictReader(f))
-    total, prev = 0.0, 0
+    prev = shared_stage1_step(run_dir)
+    total = 0.0
     for r in rows:
         step = int(float(r["step"]))
-        total += float(r["sec_per_step"]) * (step - prev)
-        prev = step
+        if step > prev:
+            total += float(r["sec_per_step"]) * (step - prev)
+            prev = step
     return total
+
+
+def read_stage1_source(run_dir: Path) -> str:
+    """The name of the run whose stage 1 this run folder took (``""``: its own)."""
+    from multipark.io.atomic import read_json
+    from multipark.training.stage1_share import SOURCE_FILE
+
+    path = run_dir / SOURCE_FILE
+    if not path.exists():
+        return ""
+    try:
+        return str(read_json(path).get("run") or "another run")
+    except (InputError, AttributeError):
+        return ""
 
 
 def last_logged_step(run_dir: Path) -> int:
@@ -132,7 +151,9 @@ def _budget_lines(spec: BenchmarkSpec, runs: list[Run], layout: Layout) -> list[
              f"if its method has a stage 2 ({', '.join(b.stage2_methods)})"
              + (f"; a run without a stage 2 trains {b.stage1_steps + b.stage2_steps} steps of stage 1, so every run "
                 "takes the same number of optimizer steps" if b.equal_steps else "")
-             + ". Overrides in the spec come before the budget only where they set a step count.", "",
+             + ". Overrides in the spec come before the budget only where they set a step count. A run that "
+             "differs from another in stage-2 settings only starts its stage 2 from that run's stage-1 state "
+             "(the same steps; `multipark/training/stage1_share.py`); its `training (min)` counts its own steps.", "",
              "| run | also | method | base config | overrides | stage 1 | stage 2 | batch | status | training (min) |",
              "|---|---|---|---|---|---:|---:|---:|---|---:|"]
     for r in runs:
@@ -144,6 +165,9 @@ def _budget_lines(spec: BenchmarkSpec, runs: list[Run], layout: Layout) -> list[
             step = last_logged_step(folder)
             status = f"step {step} of {c.total_steps}" if step else "not started"
         sec = training_seconds(folder)
+        shared = read_stage1_source(folder)
+        if shared:
+            status += f" (stage 1 from `{shared}`)"
         over = ", ".join(f"`{k}: {v}`" for k, v in r.overrides.items()) or "–"
         lines.append(f"| `{r.name}` | {', '.join(f'`{n}`' for n in r.names[1:]) or '–'} | {r.method} | `{r.base}` | "
                      f"{over} | {c.stage1_steps} | {c.stage2_steps} | {c.batch_size} | {status} | "

@@ -2,6 +2,9 @@
 
 - Training goes through the training API with ``resume=True`` into ``OUT/runs/NAME``: a killed
   benchmark continues from the run's last checkpoint. A run whose ``final.pt`` exists is done.
+  A run that differs from an earlier one in stage-2 fields only (the ablations of Tables III and IV)
+  starts its stage 2 from that run's ``stage1.pt`` instead of training the same stage 1 again
+  (:mod:`multipark.training.stage1_share`; its folder records the source in ``stage1_source.json``).
 - Plans (``OUT/plans/NAME/SET.json``) are redone only when missing, older than the checkpoint
   or the scene file, or made for other scenes; scores (``OUT/metrics/NAME/SET.json``) only when
   missing, older than their plans, or for other scenes. Every file is written atomically.
@@ -101,9 +104,13 @@ class Runner:
         self._planner: tuple[str, object] | None = None  # the last planner built: (run, planner)
 
     # ------------------------------------------------------------------ training
-    def train(self, run: Run) -> Path | None:
-        """Train ``run`` to its end (resuming), unless it is done; returns ``final.pt`` (``None`` if unfinished)."""
+    def train(self, run: Run, others: list[Run] | tuple[Run, ...] = ()) -> Path | None:
+        """Train ``run`` to its end (resuming), unless it is done; returns ``final.pt`` (``None`` if unfinished).
+
+        A run not started yet whose stage 1 one of ``others`` shares (and has finished) starts at its stage 2
+        from that run's ``stage1.pt`` (:func:`stage1_source`)."""
         from multipark.training.resume import check_resume
+        from multipark.training.stage1_share import start_from_stage1
         from multipark.training.train_loop import train
 
         folder = self.layout.run_dir(run.name)
@@ -118,6 +125,10 @@ class Runner:
         check_folder_writable(folder)
         folder.mkdir(parents=True, exist_ok=True)
         write_json_atomic(folder / "benchmark.json", run_folder_record(run), indent=1)
+        source = self.stage1_source(run, others)
+        if source is not None and not (folder / "last.pt").exists():
+            step = start_from_stage1(self.layout.run_dir(source.name), config, folder, name=source.name)
+            sys.stdout.write(f"benchmark: {run.name} takes its stage 1 ({step} steps) from {source.name}\n")
         check_resume(config, folder)
         train_set, val_set = self._datasets(config)
         if len(train_set) < config.batch_size:
@@ -125,6 +136,16 @@ class Runner:
                              file=config.data.train_dir)
         train(config, train_set, val_set, folder, resume=True)
         return final if final.exists() else None
+
+    def stage1_source(self, run: Run, others) -> Run | None:
+        """The first of ``others`` that shares ``run``'s stage 1 and has its ``stage1.pt`` (``None``: none)."""
+        from multipark.training.stage1_share import shares_stage1
+
+        for other in others:
+            if (other is not run and shares_stage1(other.config, run.config)
+                    and (self.layout.run_dir(other.name) / "stage1.pt").exists()):
+                return other
+        return None
 
     def _datasets(self, config):
         """The run's datasets, built when missing, opened once per call for runs that share them."""

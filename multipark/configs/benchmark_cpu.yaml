@@ -8,6 +8,9 @@
 # transparking, transfuser, and the "w/o argmax finetuning" ablation) trains stage1_steps +
 # stage2_steps steps of stage 1 (equal_steps). Batch, optimizer, data and noise are each base
 # config's, which all share (multipark/configs/*_cpu.yaml).
+# The ablations that change stage-2 settings only (Table III's modalities, "w/o imitation", "w/o
+# endpoint") take the same stage-1 steps as `multipark`: they start their stage 2 from its stage1.pt
+# (multipark/training/stage1_share.py), so each costs a stage 2, not a whole run.
 budget:
   stage1_steps: 1000
   stage2_steps: 100

@@ -8,7 +8,7 @@
 # slot type (perpendicular 0.15, parallel 0.47, angled 0.14) 0.27 / 0.48 / 0.26; rounded to 0.05,
 # summing to 1, leaning to the previous mix (0.35 / 0.35 / 0.30 and 0.4 / 0.3 / 0.3) where between.
 dataset:
-  scenes: 5000
+  scenes: 8000
   seed: 0
   difficulty_mix: {normal: 0.20, complex: 0.30, extreme: 0.50}
   type_mix: {perpendicular: 0.30, parallel: 0.45, angled: 0.25}

@@ -6,7 +6,7 @@ import csv
 from pathlib import Path
 
 
-def _truncate(path: Path, max_step: int) -> None:
+def truncate_log(path: Path, max_step: int) -> None:
     """Drop the rows logged after ``max_step`` (a resumed run writes them again)."""
     if not path.exists():
         return
@@ -30,7 +30,7 @@ class TrainLogger:
             return
         for name in ("train.csv", "val.csv"):
             if resume_step is not None:
-                _truncate(self.out_dir / name, resume_step)
+                truncate_log(self.out_dir / name, resume_step)
             else:
                 (self.out_dir / name).unlink(missing_ok=True)
         try:
