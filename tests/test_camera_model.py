@@ -202,3 +202,63 @@ def test_the_sparse_ipm_equals_grid_sample_forward_and_backward(front_end, merge
     (got,) = torch.autograd.grad(out, feats, g)
     (want,) = torch.autograd.grad(ref, feats, g)
     assert torch.allclose(got, want, atol=1e-4)
+
+
+def test_planes_above_the_floor_stack_one_sampling_per_height(front_end):
+    """Several camera_heights: the sampler's output is the single-plane samplers' outputs, channel f · Z + z."""
+    from multipark.camera.ipm import build_ipm
+    from multipark.model.camera_ipm import IPMSampler
+
+    cfg, _, rig = front_end
+    shape = backbone_shape(*rig.cameras[0].shape)
+    heights = (0.0, 0.5, 1.0)
+    grids = [build_ipm(rig, model_bev_config(cfg), height=z) for z in heights]
+    assert not np.allclose(grids[0].pixels[grids[0].valid & grids[2].valid],
+                           grids[2].pixels[grids[0].valid & grids[2].valid])  # a raised plane is seen elsewhere
+    feats = torch.randn(2, len(rig.cameras), 3, *shape, generator=torch.Generator().manual_seed(5))
+    out = IPMSampler(grids, STRIDE, shape)(feats)
+    assert out.shape == (2, 3 * len(heights), *grids[0].shape)
+    for z, g in enumerate(grids):
+        single = IPMSampler(g, STRIDE, shape)(feats)
+        assert torch.allclose(out[:, z::len(heights)], single, atol=1e-6), z
+
+
+def test_a_point_above_the_floor_maps_to_its_cell_on_its_plane(front_end):
+    from multipark.camera.ipm import build_ipm
+
+    cfg, _, rig = front_end
+    bev = model_bev_config(cfg)
+    ipm = build_ipm(rig, bev, height=0.8)
+    grid = Grid.ego(bev, (0.0, 0.0, 0.0))
+    for point in ((3.1, 0.7), (-2.4, 1.9)):
+        (i, j), inside = grid.cell_of(np.array(point), local=True)
+        assert inside
+        centre = grid.pixel_to_local(np.array([i, j], dtype=float))
+        for c, cam in enumerate(rig.cameras):
+            uv, seen = project(cam, np.array([[centre[0], centre[1], 0.8]]))
+            if seen[0] and ipm.valid[c, i, j]:
+                assert np.allclose(uv[0], ipm.pixels[c, i, j], atol=1e-3)
+
+
+def test_camera_heights_and_head_skip_build_train_and_round_trip(rig_file):
+    torch.manual_seed(2)
+    cfg = camera_config(rig_file, camera_heights=(0.0, 0.6), camera_head_skip=True)
+    d = cfg.to_dict()
+    assert d["camera_heights"] == [0.0, 0.6] and d["camera_head_skip"] is True
+    assert ModelConfig.from_dict(d) == cfg
+    assert "camera_heights" not in ModelConfig().to_dict()
+    model = build_model(cfg)
+    names = {n for n, _ in model.named_parameters()}
+    assert {"encoder.camera.planes.weight", "encoder.bev_encoder.occ_skip.conv.weight",
+            "encoder.bev_encoder.psd_skip.out.weight"} <= names
+    assert not any(".planes." in n or "_skip." in n for n, _ in build_model(camera_config(rig_file)).named_parameters())
+    b = synthetic_batch(cfg, 2)
+    images = images_for(cfg, 2)
+    out = model(b["bev"], b["target_pose"], torch.zeros(2, 1, 3), images=images)
+    assert out["occ_logits"].shape == (2, cfg.bev_height, cfg.bev_width) == out["psd_logits"].shape
+    (out["occ_logits"].sum() + out["psd_logits"].sum()).backward()
+    assert model.encoder.camera.planes.weight.grad.abs().sum() > 0
+    assert model.encoder.bev_encoder.occ_skip.conv.weight.grad.abs().sum() > 0
+    for bad in ((), (0.0, 0.0), (-0.5,), (4.0,)):
+        with pytest.raises(ValueError, match="camera_heights"):
+            camera_config(rig_file, camera_heights=bad)

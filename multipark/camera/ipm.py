@@ -69,12 +69,13 @@ class IPMGrid:
         return out
 
 
-def build_ipm(rig: Rig, config: BEVConfig = BEVConfig()) -> IPMGrid:
-    """The IPM grid of ``rig`` on the BEV raster of ``config`` (ego frame, ground z = 0)."""
+def build_ipm(rig: Rig, config: BEVConfig = BEVConfig(), height: float = 0.0) -> IPMGrid:
+    """The IPM grid of ``rig`` on the BEV raster of ``config`` (ego frame), its cell centres taken at ``height``
+    above the floor [m] (0: the ground, as the module docstring says)."""
     grid = Grid.ego(config, (0.0, 0.0, 0.0))
     xy = grid.local_centres()  # (H, W, 2)
     h, w = xy.shape[:2]
-    pts = np.concatenate([xy.reshape(-1, 2), np.zeros((h * w, 1))], axis=1)
+    pts = np.concatenate([xy.reshape(-1, 2), np.full((h * w, 1), float(height))], axis=1)
     pixels, valid, score = [], [], []
     for cam in rig.cameras:
         uv, seen = project(cam, pts)

@@ -2,7 +2,7 @@
 #   multipark train --config multipark_cpu --out runs/multipark --export multipark/assets/multipark_default.pt
 # builds the default dataset (multipark/configs/dataset_default.yaml) and the validation set when
 # missing, then trains in 2 data-parallel processes of 1 CPU thread each (global batch 16, batches
-# grouped by path length): 24000 steps of teacher forcing, then 300 steps of argmax finetuning
+# grouped by path length): 28000 steps of teacher forcing, then 300 steps of argmax finetuning
 # (stage 2: the outcome losses on the model's own rollout; the minutes: multipark/assets/MODEL_CARD.md).
 # Stage 2 was chosen on two tuning sets (seeds 2024 and 3030, 100 mixed scenes per level each, never
 # the fixed suites; benchmarks/bench_beam.py, docs/benchmarks/stage2_tuning.md): with it the default planner
@@ -89,7 +89,7 @@ batch_size: 8              # per process: global batch 16
 processes: 2               # data-parallel processes (docs/benchmarks/train.md)
 num_workers: 0
 length_grouping: 10        # batches of similar path lengths: 4.2 instead of 6.6 decoded contexts per sample (multipark/training/batching.py)
-stage1_steps: 24000
+stage1_steps: 28000
 stage2_steps: 300          # argmax finetuning (header); 0 = "w/o argmax finetuning"
 lr: 0.0005
 stage2_lr: 0.0001

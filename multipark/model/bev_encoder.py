@@ -59,10 +59,27 @@ class HeatmapHead(nn.Module):
         return F.pixel_shuffle(y, self.stride)[:, 0, :height, :width]
 
 
+class SkipHead(nn.Module):
+    """Full-resolution logits from the encoder's input: conv3x3 -> ReLU -> conv1x1, added to a head's logits."""
+
+    def __init__(self, channels: int, hidden: int = 8) -> None:
+        super().__init__()
+        self.conv = nn.Conv2d(channels, hidden, 3, padding=1)
+        self.out = nn.Conv2d(hidden, 1, 1)
+
+    def forward(self, x: Tensor) -> Tensor:
+        """``(B, C, H, W)`` -> ``(B, H, W)`` logits."""
+        return self.out(F.relu(self.conv(x)))[:, 0]
+
+
 class BEVEncoder(nn.Module):
     """BEV rasters (or camera features on the BEV grid) -> strided features and OCC / PSD heatmap logits.
 
     ``in_channels`` overrides ``config.in_channels`` (the camera mode's features plus the target channel).
+    In camera mode with ``camera_head_skip``, each heatmap head also reads the input at full resolution
+    (:class:`SkipHead`): the deepest features alone, 1/8 of the grid, blur the thin slot lines and the
+    obstacles' edges that the camera features hold per cell. In raster mode the input is the rasters the
+    heads are asked to clean up, so no skip.
     """
 
     def __init__(self, config: ModelConfig, in_channels: int | None = None) -> None:
@@ -71,6 +88,9 @@ class BEVEncoder(nn.Module):
         self.stages = nn.ModuleList(ConvStage(a, b) for a, b in zip(chans[:-1], chans[1:]))
         self.occ_head = HeatmapHead(chans[-1], config.stride)
         self.psd_head = HeatmapHead(chans[-1], config.stride)
+        skip = config.camera_mode and config.camera_head_skip
+        self.occ_skip = SkipHead(chans[0]) if skip else None
+        self.psd_skip = SkipHead(chans[0]) if skip else None
         self.bf16 = config.encoder_bf16
 
     def forward(self, bev: Tensor) -> dict[str, Tensor]:
@@ -88,4 +108,7 @@ class BEVEncoder(nn.Module):
             for stage in self.stages:
                 x = stage(x)
             out = {"features": x, "occ_logits": self.occ_head(x, h, w), "psd_logits": self.psd_head(x, h, w)}
+            if self.occ_skip is not None:
+                out["occ_logits"] = out["occ_logits"] + self.occ_skip(bev)
+                out["psd_logits"] = out["psd_logits"] + self.psd_skip(bev)
         return {k: v.float() for k, v in out.items()}  # the decoder and the losses stay in float32

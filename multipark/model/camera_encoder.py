@@ -9,6 +9,12 @@ cameras. The result enters the same BEV encoder as the rasters do in raster mode
 target-slot channel (the user's pick, not perception) beside it; the encoder's OCC and PSD
 heads then predict from images alone (:class:`multipark.model.scene_encoder.SceneEncoder`).
 
+``ModelConfig.camera_heights`` lifts the IPM off the floor: with several heights the features are
+sampled on one plane per height (a car's side is seen at 0.5 m and 1 m where it stands, not
+smeared across the floor beyond it) and a 1x1 convolution merges the planes per cell back to
+``camera_features`` channels, so the BEV encoder reads the same width either way. The default,
+``(0.0,)``, is the paper's flat-floor IPM.
+
 History frames: the paper feeds ``t`` past frames. This front end sees one frame, the one at
 the planning start. The data engine's samples are static scenes seen from single start poses;
 there is no recorded drive whose past frames would align with a sample, and rendering past
@@ -71,8 +77,12 @@ class CameraBEV(nn.Module):
         self.image_shape: tuple[int, int] = shapes.pop()
         self.camera_names: tuple[str, ...] = rig.names
         self.backbone = ImageBackbone(config)
-        ipm = build_ipm(rig, model_bev_config(config))
-        self.ipm = IPMSampler(ipm, STRIDE, backbone_shape(*self.image_shape), config.camera_merge)
+        bev = model_bev_config(config)
+        grids = [build_ipm(rig, bev, height=z) for z in config.camera_heights]
+        self.ipm = IPMSampler(grids, STRIDE, backbone_shape(*self.image_shape), config.camera_merge)
+        # several planes: their features merged per cell to camera_features channels (one linear map)
+        f, z = config.camera_features, len(grids)
+        self.planes = nn.Conv2d(f * z, f, 1) if z > 1 else None
 
     def normalise(self, images: Tensor) -> Tensor:
         """``(..., 3, H, W)`` uint8 or ``[0, 1]`` floats -> float32, about zero mean and unit spread."""
@@ -86,4 +96,5 @@ class CameraBEV(nn.Module):
             raise ValueError(f"expected images (B, {len(self.camera_names)}, 3, {self.image_shape[0]}, "
                              f"{self.image_shape[1]}), got {tuple(images.shape)}")
         feats = self.backbone(self.normalise(images).flatten(0, 1))  # (B * C, F, h, w)
-        return self.ipm(feats.unflatten(0, (b, c)))
+        bev = self.ipm(feats.unflatten(0, (b, c)))
+        return bev if self.planes is None else self.planes(bev)

@@ -11,7 +11,10 @@ features bilinearly at every cell, and merges the cameras per cell with fixed we
 
 A cell no camera sees (under the car, far corners) gets zeros. The mapping assumes a flat floor;
 what stands above it (cars, pillars) lands smeared away from the camera, which the BEV encoder
-learns to read.
+learns to read. Given grids of several heights (:func:`multipark.camera.ipm.build_ipm`'s
+``height``: the cell centres lifted to planes above the floor, as multi-plane lifting does), the
+sampler samples the features once per plane and stacks them: ``(B, F · Z, H, W)``, plane-major per
+feature, so a car's side, seen at 0.5 m and 1 m, lands in the cell it stands on in some plane.
 
 The sampling and the merge are one fixed linear map from the cameras' feature cells to the BEV
 cells, with at most 4 taps per camera and BEV cell: :func:`bilinear_matrix` builds it once as a
@@ -27,6 +30,7 @@ devices).
 from __future__ import annotations
 
 import warnings
+from collections.abc import Sequence
 
 import numpy as np
 import scipy.sparse as sp
@@ -133,20 +137,26 @@ class IPMSampler(nn.Module):
     """Per-camera feature maps -> one BEV feature map (see the module docstring).
 
     Args:
-        ipm: the rig's IPM grid on the model's BEV extent.
+        ipm: the rig's IPM grid on the model's BEV extent, or one grid per sampling height (the same rig
+            and extent).
         stride: image pixels per feature cell.
         feature_shape: ``(h, w)`` of every camera's feature map.
         merge: ``"mean"`` or ``"best"``.
     """
 
-    def __init__(self, ipm: IPMGrid, stride: int, feature_shape: tuple[int, int], merge: str = "mean") -> None:
+    def __init__(self, ipm: IPMGrid | Sequence[IPMGrid], stride: int, feature_shape: tuple[int, int],
+                 merge: str = "mean") -> None:
         super().__init__()
+        grids = [ipm] if isinstance(ipm, IPMGrid) else list(ipm)
+        if not grids or len({(g.names, tuple(g.shape)) for g in grids}) != 1:
+            raise ValueError("the IPM grids of the planes must be one or more of the same rig and BEV extent")
         self.feature_shape = tuple(feature_shape)
-        self.cameras = len(ipm.names)
-        self.bev_shape = tuple(ipm.shape)
-        # (C, H_bev, W_bev) merge weights, for reading (the matrix holds them)
-        self.register_buffer("weight", torch.from_numpy(merge_weights(ipm, merge)), persistent=False)
-        matrix = bilinear_matrix(ipm, stride, feature_shape, merge)
+        self.cameras = len(grids[0].names)
+        self.bev_shape = tuple(grids[0].shape)
+        self.planes = len(grids)
+        # (C, H_bev, W_bev) merge weights of the first plane, for reading (the matrix holds them all)
+        self.register_buffer("weight", torch.from_numpy(merge_weights(grids[0], merge)), persistent=False)
+        matrix = sp.vstack([bilinear_matrix(g, stride, feature_shape, merge) for g in grids]).tocsr()
         for name, m in (("m", matrix), ("mt", matrix.T.tocsr())):
             crow, col, val = _csr_buffers(m)
             self.register_buffer(f"{name}_crow", crow, persistent=False)
@@ -159,7 +169,7 @@ class IPMSampler(nn.Module):
 
     def _matrices(self) -> tuple[Tensor, Tensor]:
         """The sampling matrix and its transpose as sparse CSR tensors (views of the buffers)."""
-        cells = self.bev_shape[0] * self.bev_shape[1]
+        cells = self.planes * self.bev_shape[0] * self.bev_shape[1]
         taps = self.cameras * self.feature_shape[0] * self.feature_shape[1]
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message="Sparse CSR tensor support is in beta")
@@ -168,11 +178,12 @@ class IPMSampler(nn.Module):
         return m, mt
 
     def forward(self, features: Tensor) -> Tensor:
-        """``(B, C, F, h, w)`` camera features -> ``(B, F, H_bev, W_bev)`` BEV features."""
+        """``(B, C, F, h, w)`` camera features -> ``(B, F · Z, H_bev, W_bev)`` BEV features (``Z`` planes; feature
+        ``f`` of plane ``z`` at channel ``f · Z + z``)."""
         b, c, f, h, w = features.shape
         if c != self.num_cameras or (h, w) != self.feature_shape:
             raise ValueError(f"expected features of {self.num_cameras} cameras at {self.feature_shape}, "
                              f"got {c} at {(h, w)}")
         x = features.permute(0, 2, 1, 3, 4).reshape(b * f, c * h * w).to(self.m_val.dtype)
         y = _SparseRows.apply(x, *self._matrices())  # (B * F, H_bev * W_bev)
-        return y.view(b, f, *self.bev_shape)
+        return y.view(b, f * self.planes, *self.bev_shape)

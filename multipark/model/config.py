@@ -9,7 +9,8 @@ MODEL_KINDS = ("multipark", "onlyreg", "parkinge2e", "parkingmlp", "transfuser",
 METHODS = ("multipark", "goalstatus") + MODEL_KINDS[1:]  # ModelConfig.method: what a checkpoint holds
 INPUT_MODES = ("raster", "camera")
 CAMERA_BACKBONES = ("mbconv", "resnet", "efficientnet_b0")  # multipark/model/camera_backbone.py
-CAMERA_FIELDS = ("input_mode", "camera_rig", "camera_backbone", "camera_channels", "camera_features", "camera_merge")
+CAMERA_FIELDS = ("input_mode", "camera_rig", "camera_backbone", "camera_channels", "camera_features", "camera_merge",
+                 "camera_heights", "camera_head_skip")
 
 
 @dataclass
@@ -72,10 +73,14 @@ class ModelConfig:
     camera_channels: tuple[int, ...] = (16, 24, 40)  # backbone widths at 1/2, 1/4, 1/8 of the image
     camera_features: int = 32  # C_bev: feature channels per BEV cell after IPM
     camera_merge: str = "mean"  # cameras per BEV cell: "mean" over those that see it, or "best" (nearest its axis)
+    camera_heights: tuple[float, ...] = (0.0,)  # heights above the floor [m] the IPM samples the features at: (0.0,) is
+    #   the flat-floor IPM; several give one feature set per height, merged by a 1x1 convolution (multipark/model/camera_encoder.py)
+    camera_head_skip: bool = False  # the OCC / PSD heads also read the full-resolution camera features (bev_encoder.py)
 
     def __post_init__(self) -> None:
         self.encoder_channels = tuple(int(c) for c in self.encoder_channels)
         self.camera_channels = tuple(int(c) for c in self.camera_channels)
+        self.camera_heights = tuple(float(z) for z in self.camera_heights)
         self._check_camera()
         if self.d_model % self.n_heads:
             raise ValueError(f"d_model={self.d_model} is not a multiple of n_heads={self.n_heads}")
@@ -113,6 +118,9 @@ class ModelConfig:
         if self.camera_backbone == "resnet" and any(c > 8 and c % 8 for c in self.camera_channels):
             raise ValueError(f"camera_backbone 'resnet' needs widths up to 8 or multiples of 8 (GroupNorm), got "
                              f"{list(self.camera_channels)}")
+        z = self.camera_heights
+        if not z or min(z) < 0.0 or max(z) > 3.0 or len(set(z)) != len(z):
+            raise ValueError(f"camera_heights must be distinct heights within [0, 3] m, at least one, got {list(z)}")
         if not (self.use_occ and self.use_psd):
             raise ValueError("input_mode 'camera' reads no OCC or PSD rasters: use_occ and use_psd must stay true")
 
@@ -156,6 +164,7 @@ class ModelConfig:
         d = asdict(self)
         d["encoder_channels"] = list(self.encoder_channels)
         d["camera_channels"] = list(self.camera_channels)
+        d["camera_heights"] = list(self.camera_heights)
         if not self.camera_mode:
             for name in CAMERA_FIELDS:
                 d.pop(name)
