@@ -258,7 +258,13 @@ def test_camera_heights_and_head_skip_build_train_and_round_trip(rig_file):
     assert out["occ_logits"].shape == (2, cfg.bev_height, cfg.bev_width) == out["psd_logits"].shape
     (out["occ_logits"].sum() + out["psd_logits"].sum()).backward()
     assert model.encoder.camera.planes.weight.grad.abs().sum() > 0
-    assert model.encoder.bev_encoder.occ_skip.conv.weight.grad.abs().sum() > 0
+    assert model.encoder.bev_encoder.occ_skip.out.weight.grad.abs().sum() > 0  # (the conv's: 0 while out is 0)
+    # neutral start: the skips add nothing and the planes merge passes the floor plane on
+    assert torch.equal(model.encoder.bev_encoder.occ_skip(b["bev"][:, :1].expand(-1, 9, -1, -1)),
+                       torch.zeros(2, cfg.bev_height, cfg.bev_width))
+    with torch.no_grad():
+        stack = model.encoder.camera.ipm(torch.randn(2, 4, 8, *model.encoder.camera.ipm.feature_shape))
+        assert torch.allclose(model.encoder.camera.planes(stack), stack[:, 0::2], atol=1e-6)
     for bad in ((), (0.0, 0.0), (-0.5,), (4.0,)):
         with pytest.raises(ValueError, match="camera_heights"):
             camera_config(rig_file, camera_heights=bad)

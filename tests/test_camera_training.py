@@ -79,3 +79,29 @@ def test_warm_start_copies_the_matching_tensors_and_keeps_the_rest_fresh(tmp_pat
     with pytest.raises(FileNotFoundError, match="init_from"):
         resolve_init_path(tmp_path / "missing.pt")
     assert resolve_init_path("multipark_default.pt").name == "multipark_default.pt"  # a shipped checkpoint's name
+
+
+def test_a_run_recorded_before_newer_model_fields_still_resumes(tmp_path):
+    """A camera run's recorded model section lacks fields added since (camera_heights, ...): their defaults."""
+    import pytest
+
+    from multipark.io.errors import InputError
+    from multipark.model import build_model
+    from multipark.training.checkpoint import rng_state, save_checkpoint
+    from multipark.training.resume import check_resume
+    from multipark.training.train_loop import make_optimizer
+
+    cfg = TrainConfig(model=tiny_config(input_mode="camera", camera_rig=str(write_tiny_rig(tmp_path)),
+                                        camera_channels=(8, 8, 16), camera_features=8), progress=False)
+    model = build_model(cfg.model)
+    opt = make_optimizer(model, cfg)
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: 1.0)
+    save_checkpoint(tmp_path / "last.pt", model, opt, sched, 3, cfg, [rng_state()])
+    state = torch.load(tmp_path / "last.pt")
+    for name in ("camera_heights", "camera_head_skip"):
+        del state["config"]["model"][name]  # as code of an earlier version wrote it
+    torch.save(state, tmp_path / "last.pt")
+    check_resume(cfg, tmp_path)  # no error
+    other = TrainConfig.from_dict({**cfg.to_dict(), "model": {**cfg.model.to_dict(), "camera_heights": [0.0, 1.0]}})
+    with pytest.raises(InputError, match="model.camera_heights"):
+        check_resume(other, tmp_path)

@@ -180,18 +180,30 @@ def _save(path, cfg):
     return path
 
 
-@pytest.fixture(scope="module")
-def camera_ckpt(tmp_path_factory):
+@pytest.fixture(scope="module", params=["flat", "planes+skip"])
+def camera_ckpt(tmp_path_factory, request):
+    """A camera checkpoint: the flat-floor IPM, or two IPM planes and the heads' skips (their weights
+    drawn at random, not at their neutral start, so that the graph's use of them shows)."""
     folder = tmp_path_factory.mktemp("onnx-camera")
+    extra = {} if request.param == "flat" else dict(camera_heights=(0.0, 0.7), camera_head_skip=True)
     cfg = tiny_config(input_mode="camera", camera_rig=str(write_tiny_rig(folder)), camera_channels=(8, 8, 16),
-                      camera_features=8, n_segments=3)
-    return _save(folder / "camera.pt", cfg)
+                      camera_features=8, n_segments=3, **extra)
+    path = _save(folder / "camera.pt", cfg)
+    if extra:
+        state = torch.load(path)
+        gen = torch.Generator().manual_seed(1)
+        for k, v in state["model"].items():
+            if ".planes." in k or "_skip." in k:
+                state["model"][k] = torch.randn(v.shape, generator=gen) * 0.3
+        torch.save(state, path)
+    return path
 
 
 def test_gather_ipm_is_the_sparse_product(camera_ckpt):
     cam = load_model(camera_ckpt).model.encoder.camera
     gather = GatherIPM(cam.ipm)
     x = torch.randn(2, cam.ipm.cameras, 8, *cam.ipm.feature_shape)
+    assert gather(x).shape == (2, 8 * cam.ipm.planes, *cam.ipm.bev_shape)
     assert torch.allclose(gather(x), cam.ipm(x), atol=1e-6)
 
 

@@ -58,3 +58,18 @@ def test_a_source_with_another_stage1_is_refused(tmp_path):
         start_from_stage1(tmp_path / "source", _config(w_waypoint=2.0), tmp_path / "other")
     with pytest.raises(InputError, match="stage1.pt"):
         start_from_stage1(tmp_path / "nothing", _config(), tmp_path / "other2")
+
+
+def test_the_variant_takes_its_own_stage2_learning_rate_from_the_first_step(tmp_path):
+    ds = SyntheticParkingDataset(12, tiny_config(), seed=3, n_points=64)
+    train(_config(), ds, None, tmp_path / "source")  # stage2_lr 1e-3
+    variant = _config()
+    variant.stage2_lr = 2e-4
+    whole = train(variant, ds, None, tmp_path / "whole")
+    start_from_stage1(tmp_path / "source", variant, tmp_path / "shared")
+    shared = train(variant, ds, None, tmp_path / "shared", resume=True)
+    a, b = load_checkpoint(whole), load_checkpoint(shared)
+    for name, p in a["model"].items():
+        assert torch.equal(p, b["model"][name]), name
+    lrs = [line.split(",")[2] for line in (tmp_path / "shared" / "train.csv").read_text().splitlines()[1:]]
+    assert lrs == [line.split(",")[2] for line in (tmp_path / "whole" / "train.csv").read_text().splitlines()[1:]]

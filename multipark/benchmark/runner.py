@@ -110,7 +110,7 @@ class Runner:
         A run not started yet whose stage 1 one of ``others`` shares (and has finished) starts at its stage 2
         from that run's ``stage1.pt`` (:func:`stage1_source`)."""
         from multipark.training.resume import check_resume
-        from multipark.training.stage1_share import start_from_stage1
+        from multipark.training.stage1_share import SOURCE_FILE, start_from_stage1
         from multipark.training.train_loop import train
 
         folder = self.layout.run_dir(run.name)
@@ -125,10 +125,16 @@ class Runner:
         check_folder_writable(folder)
         folder.mkdir(parents=True, exist_ok=True)
         write_json_atomic(folder / "benchmark.json", run_folder_record(run), indent=1)
-        source = self.stage1_source(run, others)
-        if source is not None and not (folder / "last.pt").exists():
-            step = start_from_stage1(self.layout.run_dir(source.name), config, folder, name=source.name)
-            sys.stdout.write(f"benchmark: {run.name} takes its stage 1 ({step} steps) from {source.name}\n")
+        if not (folder / "last.pt").exists():
+            (folder / SOURCE_FILE).unlink(missing_ok=True)  # left by a start killed before its last.pt
+            source = self.stage1_source(run, others)
+            if source is not None:
+                try:
+                    step = start_from_stage1(self.layout.run_dir(source.name), config, folder, name=source.name)
+                    sys.stdout.write(f"benchmark: {run.name} takes its stage 1 ({step} steps) from {source.name}\n")
+                except InputError as e:
+                    (folder / SOURCE_FILE).unlink(missing_ok=True)
+                    sys.stdout.write(f"benchmark: {run.name} trains its own stage 1 ({e})\n")
         check_resume(config, folder)
         train_set, val_set = self._datasets(config)
         if len(train_set) < config.batch_size:

@@ -91,14 +91,15 @@ class GatherIPM(nn.Module):
         self.cameras = sampler.cameras
         self.feature_shape = tuple(sampler.feature_shape)
         self.bev_shape = tuple(sampler.bev_shape)
+        self.planes = sampler.planes
 
     def forward(self, features: Tensor) -> Tensor:
-        """``(B, C, F, h, w)`` camera features -> ``(B, F, H_bev, W_bev)``."""
+        """``(B, C, F, h, w)`` camera features -> ``(B, F · Z, H_bev, W_bev)`` (``Z`` planes, as the sampler)."""
         x = features.permute(0, 2, 1, 3, 4).flatten(2)  # (B, F, C·h·w), no batch size in the graph's shapes
         y = x[..., self.idx[0]] * self.w[0]
         for slot in range(1, self.idx.shape[0]):
             y = y + x[..., self.idx[slot]] * self.w[slot]
-        return y.unflatten(2, self.bev_shape)
+        return y.unflatten(2, (self.planes,) + self.bev_shape).flatten(1, 2)
 
 
 class CameraGraph(nn.Module):
@@ -112,12 +113,14 @@ class CameraGraph(nn.Module):
         self.backbone = camera.backbone
         self.ipm = GatherIPM(camera.ipm)
         self.normalise = camera.normalise
+        self.planes = camera.planes  # the merge of several IPM planes, or None
 
     def forward(self, images: Tensor) -> Tensor:
         """``(B, C, 3, H, W)`` float images in ``[0, 1]`` -> ``(B, F, H_bev, W_bev)``."""
         c = len(self.camera_names)
         feats = self.backbone(self.normalise(images).flatten(0, 1))  # (B * C, F, h, w)
-        return self.ipm(feats.reshape((-1, c) + tuple(feats.shape[1:])))
+        bev = self.ipm(feats.reshape((-1, c) + tuple(feats.shape[1:])))
+        return bev if self.planes is None else self.planes(bev)
 
 
 def _attend(q: Tensor, k: Tensor, v: Tensor) -> Tensor:

@@ -60,12 +60,17 @@ class HeatmapHead(nn.Module):
 
 
 class SkipHead(nn.Module):
-    """Full-resolution logits from the encoder's input: conv3x3 -> ReLU -> conv1x1, added to a head's logits."""
+    """Full-resolution logits from the encoder's input: conv3x3 -> ReLU -> conv1x1, added to a head's logits.
+
+    The last convolution starts at zero, so a network warm-started from one without skips starts with its
+    heads' logits unchanged."""
 
     def __init__(self, channels: int, hidden: int = 8) -> None:
         super().__init__()
         self.conv = nn.Conv2d(channels, hidden, 3, padding=1)
         self.out = nn.Conv2d(hidden, 1, 1)
+        nn.init.zeros_(self.out.weight)
+        nn.init.zeros_(self.out.bias)
 
     def forward(self, x: Tensor) -> Tensor:
         """``(B, C, H, W)`` -> ``(B, H, W)`` logits."""

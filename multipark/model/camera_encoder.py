@@ -83,6 +83,11 @@ class CameraBEV(nn.Module):
         # several planes: their features merged per cell to camera_features channels (one linear map)
         f, z = config.camera_features, len(grids)
         self.planes = nn.Conv2d(f * z, f, 1) if z > 1 else None
+        if self.planes is not None:  # starts as the first plane's features (channel f * z of the stack)
+            with torch.no_grad():
+                self.planes.weight.zero_()
+                self.planes.bias.zero_()
+                self.planes.weight[torch.arange(f), torch.arange(f) * z] = 1.0
 
     def normalise(self, images: Tensor) -> Tensor:
         """``(..., 3, H, W)`` uint8 or ``[0, 1]`` floats -> float32, about zero mean and unit spread."""

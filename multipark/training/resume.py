@@ -50,9 +50,12 @@ def check_resume(config: TrainConfig, out: str | Path, extend: bool = False) -> 
     if missing:
         raise InputError(f"holds no training state ({', '.join(missing)} missing), so a run cannot resume from "
                          "it", file=str(last))
-    # fields added after the checkpoint was written: their defaults (what that run did)
-    recorded = {**{k: v for k, v in TrainConfig().to_dict().items() if not isinstance(v, dict)},
-                **state["config"]}
+    # fields added after the checkpoint was written: their defaults (what that run did), in every section
+    try:
+        recorded = TrainConfig.from_dict(state["config"]).to_dict()
+    except (ValueError, TypeError):  # a config this code cannot read: compared as written
+        recorded = {**{k: v for k, v in TrainConfig().to_dict().items() if not isinstance(v, dict)},
+                    **state["config"]}
     ignore = FREE_FIELDS + (STEP_FIELDS if extend else ())
     diff = config_differences(recorded, config.to_dict(), ignore)
     if diff:

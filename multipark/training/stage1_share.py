@@ -19,6 +19,7 @@ with the same weights as the run trained from step 0.
 
 from __future__ import annotations
 
+import csv
 import io
 import shutil
 from pathlib import Path
@@ -27,14 +28,15 @@ from multipark.io.atomic import write_bytes_atomic, write_json_atomic
 from multipark.io.errors import InputError
 from multipark.training.config import TrainConfig
 from multipark.training.resume import FREE_FIELDS, config_differences
+from multipark.training.schedule import lr_multiplier
 
 # dotted config fields that no stage-1 step reads
 STAGE2_ONLY = frozenset({
     "stage2_steps", "stage2_lr",
     "loss.imitation_weight", "loss.outcome_weight", "loss.w_endpoint", "loss.w_collision",
     "loss.endpoint_heading_weight", "loss.endpoint_delta", "loss.collision_per_pose",
-    "loss.outcome_modalities", "loss.rollout_top_k", "loss.esdf_mode", "loss.esdf_resolution",
-})
+    "loss.outcome_modalities", "loss.rollout_top_k",
+})  # (loss.esdf_* would be too, but the validation's collision figures of stage 1 read them)
 SHARING_METHODS = frozenset({"multipark"})  # methods whose criterion is known to keep to STAGE2_ONLY
 SOURCE_FILE = "stage1_source.json"  # written into a run folder whose stage 1 came from another run
 
@@ -92,6 +94,12 @@ def start_from_stage1(source: str | Path, config: TrainConfig, out_dir: str | Pa
     if int(state["step"]) != config.stage1_steps:
         raise InputError(f"holds step {state['step']}, not the end of stage 1 ({config.stage1_steps})", file=str(ckpt))
     state["config"] = config.to_dict()
+    # the last stage-1 step left the source's first stage-2 learning rate in the optimizer: this run's instead
+    lr = config.lr * lr_multiplier(config, config.stage1_steps)
+    for group in state["optimizer"]["param_groups"]:
+        group["lr"] = lr
+    if "_last_lr" in state["scheduler"]:
+        state["scheduler"]["_last_lr"] = [lr] * len(state["scheduler"]["_last_lr"])
     out_dir.mkdir(parents=True, exist_ok=True)
     buf = io.BytesIO()
     torch.save(state, buf)
@@ -100,11 +108,28 @@ def start_from_stage1(source: str | Path, config: TrainConfig, out_dir: str | Pa
         if (source / log).exists():
             shutil.copyfile(source / log, out_dir / log)
             truncate_log(out_dir / log, config.stage1_steps)
+    _relabel_last_lr(out_dir / "train.csv", config.stage1_steps, lr)
     write_json_atomic(out_dir / SOURCE_FILE, {"run": name, "folder": str(source), "step": config.stage1_steps},
                       indent=1)
     shutil.copyfile(out_dir / "stage1.pt", out_dir / ".last.pt.tmp")
     (out_dir / ".last.pt.tmp").replace(out_dir / "last.pt")  # last: the run exists once this is there
     return config.stage1_steps
+
+
+def _relabel_last_lr(path: Path, step: int, lr: float) -> None:
+    """A log row's ``lr`` is the rate after its step: at the stage boundary that is this run's stage-2 rate."""
+    if not path.exists():
+        return
+    with path.open(newline="") as f:
+        rows = list(csv.reader(f))
+    if not rows or "lr" not in rows[0]:
+        return
+    col = rows[0].index("lr")
+    for r in rows[1:]:
+        if r and int(float(r[0])) == step:
+            r[col] = repr(lr)
+    with path.open("w", newline="") as f:
+        csv.writer(f).writerows(rows)
 
 
 def shared_stage1_step(run_dir: str | Path) -> int:
