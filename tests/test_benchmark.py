@@ -252,7 +252,16 @@ def test_packaged_spec_resolves_and_shares_identical_runs():
     assert {r.config.total_steps for r in owners} == {spec.budget.stage1_steps + spec.budget.stage2_steps}
     assert runs["parkinge2e"].config.stage2_steps == 0 and runs["multipark"].config.stage2_steps > 0
     assert runs["multipark_no_argmax"].config.stage2_steps == 0
-    assert set(spec.tables) == {"I", "II", "III", "IV", "V"}
+    assert set(spec.tables) == {"I", "Ic", "II", "III", "IV", "V"}
+    assert all(runs[n].config.model.camera_mode for n in spec.tables["Ic"].rows.values() if n != "expert")
+    assert not any(runs[n].config.model.camera_mode for n in spec.tables["I"].rows.values() if n != "expert")
+    # the stage-2 ablations share MultiPark's stage 1
+    from multipark.training.stage1_share import shares_stage1
+    for name in ("multipark_outcome_none", "multipark_outcome_winner", "multipark_no_imitation",
+                 "multipark_no_endpoint"):
+        assert shares_stage1(runs["multipark"].config, runs[name].config), name
+    assert not shares_stage1(runs["multipark"].config, runs["multipark_no_argmax"].config)
+    assert not shares_stage1(runs["multipark"].config, runs["multipark_cam"].config)
 
 
 def test_a_run_folder_from_another_config_is_refused(root, capsys):
@@ -310,3 +319,28 @@ def test_a_stage2_ablation_takes_its_stage1_from_the_full_run(root, capsys):
     loaded = load_spec(path)
     lines = "\n".join(_budget_lines(loaded, list(dict.fromkeys(resolve_runs(loaded).values())), Layout(out)))
     assert "done (stage 1 from `mp`)" in lines
+
+
+def test_table_ic_trains_and_plans_a_camera_mode_run_of_a_raster_base(root, capsys):
+    from tests.camera_helpers import write_tiny_rig
+
+    rig = write_tiny_rig(root)
+    camera = {"model.input_mode": "camera", "model.camera_rig": str(rig), "model.camera_channels": [8, 8, 16],
+              "model.camera_features": 8}
+    spec = tiny_spec(root, runs={"mp": {"base": "multipark_cpu"},
+                                 "mp_cam": {"base": "multipark_cpu", "overrides": camera}},
+                     tables={"I": {"rows": {"Expert": "expert", "MultiPark": "mp"}},
+                             "Ic": {"rows": {"Expert": "expert", "MultiPark": "mp_cam"}}})
+    path, out = write_spec(root, spec), root / "out"
+    code, stdout, err = run_cli(capsys, "benchmark", "--config", path, "--out", out, "--no-progress")
+    assert code == 0, err
+    assert "Table Ic: complete" in stdout
+    config = yaml.safe_load((out / "runs" / "mp_cam" / "config.yaml").read_text())
+    assert config["model"]["input_mode"] == "camera" and "input_mode" not in yaml.safe_load(
+        (out / "runs" / "mp" / "config.yaml").read_text())["model"]
+    assert any((root / "data" / "train" / "cameras").iterdir())  # the camera run's images were rendered
+    plans = yaml.safe_load((out / "plans" / "mp_cam" / "normal.json").read_text())
+    assert "camera" in plans["planner"]
+    table = (out / "tables" / "table_Ic.md").read_text()
+    assert "camera input" in table and "MultiPark" in table and "Expert" in table
+    assert "### Table Ic" in (out / "results.md").read_text()

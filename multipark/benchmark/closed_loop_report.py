@@ -5,7 +5,7 @@ from __future__ import annotations
 from multipark.benchmark.closed_loop import ClosedLoopStore, drive_config, driven_scenes
 from multipark.benchmark.eval_sets import EvalSet
 from multipark.benchmark.runs import Run
-from multipark.benchmark.spec import EXPERT, BenchmarkSpec
+from multipark.benchmark.spec import COMPARISON_TABLES, EXPERT, BenchmarkSpec
 from multipark.benchmark.tables import OVERALL, MetricStore
 from multipark.dataset.splits import SUITE_DIFFICULTIES
 from multipark.metrics.aggregate import aggregate
@@ -16,9 +16,10 @@ HEADER = ["Method", "Set", "Scenes", "Open-loop succ. (%)", "Closed-loop succ. (
 
 def _label(spec: BenchmarkSpec, runs: dict[str, Run], folder: str) -> str:
     """Table I's label of a run folder (its first row naming it), else the folder's name."""
-    for label, name in (spec.tables["I"].rows.items() if "I" in spec.tables else ()):
-        if (EXPERT if name == EXPERT else runs[name].name) == folder:
-            return label
+    for tid in COMPARISON_TABLES:
+        for label, name in (spec.tables[tid].rows.items() if tid in spec.tables else ()):
+            if (EXPERT if name == EXPERT else runs[name].name) == folder:
+                return label
     return folder
 
 

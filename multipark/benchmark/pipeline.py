@@ -21,7 +21,7 @@ from multipark.benchmark.layout import Layout
 from multipark.benchmark.report import DataFacts, render
 from multipark.benchmark.runner import Runner
 from multipark.benchmark.runs import Run, check_run_folder, resolve_runs
-from multipark.benchmark.spec import EXPERT, TABLE_IDS, BenchmarkSpec
+from multipark.benchmark.spec import COMPARISON_TABLES, EXPERT, TABLE_IDS, BenchmarkSpec
 from multipark.benchmark.tables import MetricStore, Table, build_tables
 from multipark.benchmark.timing import measure, timing_fresh
 from multipark.dataset.splits import SUITE_DIFFICULTIES
@@ -58,7 +58,7 @@ def check_options(spec: BenchmarkSpec, runs: dict[str, Run], options: Options) -
         if t not in spec.tables:
             raise InputError(f"table {t} is not in the spec (it has {', '.join(spec.tables)})", file=spec.path)
     wanted = [name for t in tables for name in spec.tables[t].rows.values()]
-    if closed_loop_on(spec, options) and "I" in tables:  # the closed-loop columns are Table I's
+    if closed_loop_on(spec, options) and any(t in tables for t in COMPARISON_TABLES):  # Table I's (Ic's) columns
         wanted += list(spec.closed_loop.runs)
     if options.runs is not None:
         known = [EXPERT, *runs]
@@ -78,7 +78,7 @@ def closed_loop_on(spec: BenchmarkSpec, options: Options) -> bool:
 def driven_runs(spec: BenchmarkSpec, runs: dict[str, Run], options: Options, tables: list[str]) -> set[str]:
     """The run folders (and ``expert``) this call drives: the spec's closed-loop runs when Table I is made, those
     of ``--runs`` only when it is given."""
-    if not closed_loop_on(spec, options) or "I" not in tables:
+    if not closed_loop_on(spec, options) or not any(t in tables for t in COMPARISON_TABLES):
         return set()
     names = [n for n in spec.closed_loop.runs if options.runs is None or n in options.runs]
     return {EXPERT if n == EXPERT else runs[n].name for n in names}

@@ -159,7 +159,7 @@ class Runner:
 
         m = config.model
         key = repr((config.data.to_dict(), m.bev_height, m.bev_width, m.bev_resolution, m.bev_x_max, m.bev_y_max,
-                    m.n_segments, m.n_pieces))
+                    m.n_segments, m.n_pieces, m.input_mode, m.camera_rig if m.camera_mode else None))
         if key not in self._data:
             self._data[key] = prepare_data(config)
         return self._data[key]

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from multipark.benchmark.spec import BenchmarkSpec, RunSpec
 from multipark.io.errors import InputError
-from multipark.model.config import ModelConfig
+from multipark.model.config import CAMERA_FIELDS, ModelConfig
 from multipark.training.config import TrainConfig, load_config
 
 # fields that change no number a run computes (speed, display, where a run pauses: it resumes exactly)
@@ -90,6 +90,12 @@ def effective_config(spec: BenchmarkSpec, name: str, run: RunSpec) -> TrainConfi
     except (ValueError, TypeError) as e:
         raise InputError(f"base config {run.base!r}: {' '.join(str(e).split())}", file=spec.path,
                          field=f"{where}.base") from None
+    # the camera fields, which a raster config's mapping leaves out, may be overridden too (a camera-mode run of
+    # a raster base: model.input_mode: camera)
+    defaults = {**ModelConfig(input_mode="camera").to_dict(), "input_mode": ModelConfig().input_mode}
+    for k in CAMERA_FIELDS:
+        if isinstance(d.get("model"), dict):
+            d["model"].setdefault(k, defaults[k])
     try:
         explicit = apply_overrides(d, spec.common, "common") | apply_overrides(d, run.overrides, f"{where}.overrides")
         method = ModelConfig.from_dict(d["model"]).method

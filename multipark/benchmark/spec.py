@@ -20,7 +20,8 @@ import yaml
 from multipark.io.config_check import check_types, yaml_error_text
 from multipark.io.errors import InputError
 
-TABLE_IDS = ("I", "II", "III", "IV", "V")
+TABLE_IDS = ("I", "Ic", "II", "III", "IV", "V")  # Ic: Table I with camera input (runs in camera mode)
+COMPARISON_TABLES = ("I", "Ic")  # Table I's layout: the expert row allowed, closed-loop columns
 EXPERT = "expert"  # reserved run name: the expert planner, never trained
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 
@@ -238,8 +239,8 @@ def _tables(values, runs: dict[str, RunSpec]) -> dict[str, TableSpec]:
             raise InputError("a table needs at least one row", field=f"tables.{tid}.rows")
         for label, run in spec.rows.items():
             _check_name(run, f"tables.{tid}.rows.{label}")
-            if run not in runs and not (run == EXPERT and tid == "I"):
-                raise InputError(f"unknown run {run!r}" + (" (the expert is a row of Table I only)"
+            if run not in runs and not (run == EXPERT and tid in COMPARISON_TABLES):
+                raise InputError(f"unknown run {run!r}" + (" (the expert is a row of Tables I and Ic only)"
                                                           if run == EXPERT else ""),
                                  field=f"tables.{tid}.rows.{label}")
         if spec.reference is not None and spec.reference not in spec.rows:
@@ -265,8 +266,9 @@ def _closed_loop(values, runs: dict[str, RunSpec], tables: dict[str, TableSpec])
         if name in seen:
             raise InputError(f"run {name!r} is listed twice", field=field_name)
         seen.add(name)
-    if spec.runs and "I" not in tables:
-        raise InputError("the closed-loop columns are Table I's: the spec needs a Table I", field=f"{where}.runs")
+    if spec.runs and not any(t in tables for t in COMPARISON_TABLES):
+        raise InputError("the closed-loop columns are Table I's (and Ic's): the spec needs a Table I or Ic",
+                         field=f"{where}.runs")
     return spec
 
 

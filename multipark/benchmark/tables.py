@@ -22,13 +22,14 @@ from multipark.benchmark.eval_sets import DLP, EvalSet
 from multipark.benchmark.layout import Layout
 from multipark.benchmark.runner import metrics_fresh
 from multipark.benchmark.runs import Run
-from multipark.benchmark.spec import EXPERT, BenchmarkSpec
+from multipark.benchmark.spec import COMPARISON_TABLES, EXPERT, BenchmarkSpec
 from multipark.dataset.splits import SUITE_DIFFICULTIES
 from multipark.io.atomic import read_json
 from multipark.metrics.aggregate import aggregate
 
 OVERALL = "overall"
 TITLES = {"I": "Performance comparison with prior works",
+          "Ic": "Performance comparison with prior works, camera input (the paper's setting)",
           "II": "Inference time of the AR models, batch 1, one thread",
           "III": "Outcome loss on which modalities",
           "IV": "Loss components of the two-stage training",
@@ -228,7 +229,7 @@ def build_metric_table(tid: str, spec: BenchmarkSpec, runs: dict[str, Run], stor
     """Table I, III, IV or V; Table I with closed-loop columns when ``closed`` is given."""
     rows = spec.tables[tid].rows
     t = Table(id=tid, title=TITLES[tid], notes=_shared_notes(rows, runs))
-    if tid == "I":
+    if tid in COMPARISON_TABLES:
         for s in [OVERALL, *SUITE_DIFFICULTIES] + ([DLP] if DLP in store.sets else []):
             block = metric_block(store, runs, rows, [(s, k) for k in TABLE_I_METRICS], _set_title(s, store.sets),
                                  t.missing)

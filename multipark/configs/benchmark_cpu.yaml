@@ -75,6 +75,17 @@ runs:
   goalstatus_no_psd: {base: goalstatus_cpu, overrides: {model.use_psd: false}}
   parkinge2e_no_occ: {base: parkinge2e_cpu, overrides: {model.use_occ: false}}
   parkinge2e_no_psd: {base: parkinge2e_cpu, overrides: {model.use_psd: false}}
+  # Table Ic: the same methods in camera mode (the paper's setting): four fisheye images in (the default rig),
+  # the shared camera front end (multipark/model/camera_encoder.py), OCC / PSD heads supervised by the true
+  # rasters; the datasets' camera images are rendered first where missing (multipark camera-data).
+  # GoalStatus is MultiPark without the OCC input raster: in camera mode no method reads rasters, so it
+  # has no camera row.
+  multipark_cam: {base: multipark_cpu, overrides: {model.input_mode: camera}}
+  parkinge2e_cam: {base: parkinge2e_cpu, overrides: {model.input_mode: camera}}
+  transparking_cam: {base: transparking_cpu, overrides: {model.input_mode: camera}}
+  transfuser_cam: {base: transfuser_cpu, overrides: {model.input_mode: camera}}
+  parkingmlp_cam: {base: parkingmlp_cpu, overrides: {model.input_mode: camera}}
+  onlyreg_cam: {base: onlyreg_cpu, overrides: {model.input_mode: camera}}
 
 # Each table: rows as "label: run"; "expert" is the expert planner (Table I's reference row).
 tables:
@@ -88,6 +99,15 @@ tables:
       ParkingMLP: parkingmlp
       OnlyReg: onlyreg
       MultiPark: multipark
+  Ic:
+    rows:
+      Expert (reference): expert
+      ParkingE2E: parkinge2e_cam
+      TransParking: transparking_cam
+      TransFuser: transfuser_cam
+      ParkingMLP: parkingmlp_cam
+      OnlyReg: onlyreg_cam
+      MultiPark: multipark_cam
   II:
     rows:
       ParkingE2E: parkinge2e
