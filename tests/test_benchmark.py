@@ -330,7 +330,8 @@ def test_table_ic_trains_and_plans_a_camera_mode_run_of_a_raster_base(root, caps
     spec = tiny_spec(root, runs={"mp": {"base": "multipark_cpu"},
                                  "mp_cam": {"base": "multipark_cpu", "overrides": camera}},
                      tables={"I": {"rows": {"Expert": "expert", "MultiPark": "mp"}},
-                             "Ic": {"rows": {"Expert": "expert", "MultiPark": "mp_cam"}}})
+                             "Ic": {"rows": {"Expert": "expert", "MultiPark": "mp_cam"}}},
+                     closed_loop={"runs": ["mp_cam"], "scenes": 1, "workers": 2})  # driven in 2 processes
     path, out = write_spec(root, spec), root / "out"
     code, stdout, err = run_cli(capsys, "benchmark", "--config", path, "--out", out, "--no-progress")
     assert code == 0, err
@@ -343,4 +344,5 @@ def test_table_ic_trains_and_plans_a_camera_mode_run_of_a_raster_base(root, caps
     assert "camera" in plans["planner"]
     table = (out / "tables" / "table_Ic.md").read_text()
     assert "camera input" in table and "MultiPark" in table and "Expert" in table
+    assert "CL succ. (%)" in table and (out / "plans" / "mp_cam" / "drives-normal.json").exists()
     assert "### Table Ic" in (out / "results.md").read_text()

@@ -41,12 +41,13 @@ timing:
   warmup: 3
 figure:
   index: 0                 # the first scene of each test set
-# Table I's closed-loop (CL) columns: these runs' planners (built as for their plans) drive the
-# simulated car as `multipark drive` does (speed profile, MPC tracking, replanning) on the fixed
+# Tables I and Ic's closed-loop (CL) columns: these runs' planners (built as for their plans) drive the
+# simulated car as `multipark drive` does (speed profile, MPC tracking, replanning; a camera-mode planner
+# sees images rendered from each replanning pose) on the fixed
 # suites, scored on the executed trajectory; drive files OUT/plans/NAME/drives-SET.json.
 # An empty list (or no section) switches it off; `--no-closed-loop` does for one call.
 closed_loop:
-  runs: [expert, multipark]   # run names of this spec; "expert" is the expert planner
+  runs: [expert, multipark, multipark_cam]   # run names of this spec; "expert" is the expert planner
   scenes: 100              # the first 100 scenes of each suite (null: as many as the open loop uses)
   workers: 2               # scenes driven in parallel
   replan: true             # replan at gear shifts, after drifting and after stopping short
