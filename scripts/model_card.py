@@ -29,6 +29,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import os
 import platform
 import time
 from pathlib import Path
@@ -37,6 +38,7 @@ import numpy as np
 import torch
 import yaml
 
+from multipark.benchmark.report import cpu_model
 from multipark.dataset.stats import dataset_stats
 from multipark.io.atomic import write_bytes_atomic, write_json_atomic
 from multipark.io.scene_io import read_scenes
@@ -64,8 +66,16 @@ def fmt(v, f):
 LEVELS = ("normal", "complex", "extreme")
 
 
-def score(planner: LearnedPlanner, scenes, name: str, out: Path, workers: int) -> dict:
-    """The ``evaluate`` result of ``planner`` on ``scenes`` (also written to ``out/name.json``)."""
+def score(planner: LearnedPlanner, scenes, name: str, out: Path, workers: int, reuse_after: Path | None = None) -> dict:
+    """The ``evaluate`` result of ``planner`` on ``scenes`` (also written to ``out/name.json``).
+
+    ``reuse_after``: a file (the weights); ``out/name.json`` written after it for the same scenes is read back
+    instead of planning again (``--reuse-evals``: the card's text changed, not the planner)."""
+    path = out / f"{name}.json"
+    if reuse_after is not None and path.exists() and path.stat().st_mtime > reuse_after.stat().st_mtime:
+        old = json.loads(path.read_text())
+        if [r.get("scene_id") for r in old.get("scenes", [])] == [sc.id for sc in scenes]:
+            return old
     plans = plan_scenes(planner, scenes, workers=workers, progress=False)
     result = evaluate(scenes, PlanFile(planner="multipark", plans=plans), progress=False)
     write_json_atomic(out / f"{name}.json", result, indent=1)
@@ -121,6 +131,9 @@ def main() -> None:
     ap.add_argument("--perception-errors", default="",
                     help="also score the shipped planner on rasters with these test-time perception errors "
                          "(a noise config, e.g. perception_errors: multipark/configs/perception_errors.yaml)")
+    ap.add_argument("--reuse-evals", action="store_true",
+                    help="read back RUN/eval/*.json written after the weights for the same scenes instead of planning "
+                         "again (when only the card's text changed; the plan timing is measured again)")
     ap.add_argument("--note", default="", help="a paragraph on how the shipped weights relate to the command")
     ap.add_argument("--train-command", default="multipark train --config multipark_cpu --out runs/multipark "
                                                 "--export multipark/assets/multipark_default.pt")
@@ -154,7 +167,8 @@ def main() -> None:
         planner = LearnedPlanner(ckpt, top_k=args.top_k, selection=selection, decoding=decoding,
                                  perception_errors=perception)
         for name, scenes in sets.items():
-            result = score(planner, scenes, f"{tag}-{name}", run / "eval", args.workers)
+            result = score(planner, scenes, f"{tag}-{name}", run / "eval", args.workers,
+                           reuse_after=ckpt if args.reuse_evals else None)
             table[(label, name)] = result["overall"]
             per_scene[(label, name)] = result["scenes"]
             print(f"{label} / {name}: success {succ_text(result['scenes'])}", flush=True)
@@ -194,8 +208,8 @@ def main() -> None:
              f"{ds['solved']} solved by the expert, {ds['dropped']} dropped {ds['drop_reasons'] or ''}; "
              f"{ds['samples']} samples (full {ds['kinds']['full']}, gear-shift starts {ds['kinds']['shift']}, "
              f"along-path starts {ds['kinds']['along']}).",
-             f"- Training time: {train_s / 60:.1f} min of optimizer steps (data generation excluded) on "
-             f"{platform.machine()} with {torch.get_num_threads()} inference thread(s) here; "
+             f"- Training time: {train_s / 60:.1f} min of optimizer steps (data generation excluded; the run's "
+             f"train.csv, on the machine it trained on: this card's is {cpu_model()}, {os.cpu_count()} cores); "
              f"training: {config.get('processes', 1)} process(es) of {config['num_threads']} thread(s); stage 1 "
              f"{stage_min[1]:.1f} min, stage 2 {stage_min[2]:.1f} min.", ""] + ([args.note, ""] if args.note else []) + [
              "## Metrics", "",
@@ -241,7 +255,7 @@ def main() -> None:
                   f"Batch 1, one thread, {len(b)} normal test scenes, {args.top_k} first-segment branches per gear. "
                   f"Whole `plan` (rasterise, network, path conversion, candidate selection) with beam decoding "
                   f"{ms(b)}; with the rollout ({2 * args.top_k} candidates) {ms(r)}; the network's rollout alone "
-                  f"{ms(n)}. Machine: {platform.platform()}, {platform.processor() or ''}."]
+                  f"{ms(n)}. Machine: {cpu_model()}, {os.cpu_count()} cores, {platform.platform()}."]
     write_bytes_atomic(args.out, ("\n".join(lines) + "\n").encode())
     print("\n".join(lines))
 

@@ -5,10 +5,10 @@
 # grouped by path length): 28000 steps of teacher forcing, then 300 steps of argmax finetuning
 # (stage 2: the outcome losses on the model's own rollout; the minutes: multipark/assets/MODEL_CARD.md).
 # Stage 2 was chosen on two tuning sets (seeds 2024 and 3030, 100 mixed scenes per level each, never
-# the fixed suites; benchmarks/bench_beam.py, docs/benchmarks/stage2_tuning.md): with it the default planner
-# parks 0.935 / 0.69 of the complex / extreme scenes against 0.92 / 0.66, the rollout 0.56 / 0.31
-# against 0.54 / 0.30 (within the sets' noise, every figure in its favour); on an earlier checkpoint
-# 300 steps had lowered the success instead. stage2_steps: 0 is the ablation "w/o argmax finetuning".
+# the fixed suites; benchmarks/bench_beam.py, docs/benchmarks/retrain_tuning.md): after these 28000
+# steps the default planner parks 0.93 / 0.97 of the complex and 0.73 / 0.73 of the extreme scenes with
+# 300 steps, 0.90 / 0.93 and 0.65 / 0.71 with none, 0.93 / 0.96 and 0.68 / 0.76 with 600 (the earlier
+# checkpoint's choice: docs/benchmarks/stage2_tuning.md). stage2_steps: 0 is the ablation "w/o argmax finetuning".
 # Every field is documented in multipark/training/config.py, multipark/training/data_spec.py,
 # multipark/model/config.py, multipark/model/loss_config.py and multipark/training/perception_noise.py.
 data:
