@@ -216,7 +216,7 @@ def test_closed_loop_sections_that_switch_it_off_and_the_packaged_one():
 
     spec = load_spec(resolve_config("benchmark_cpu"))
     cl = spec.closed_loop
-    assert cl.runs == ("expert", "multipark") and cl.scenes == 100 and cl.workers == 2 and cl.replan
+    assert cl.runs == ("expert", "multipark", "multipark_cam") and cl.scenes == 100 and cl.workers == 2 and cl.replan
     assert cl.enabled
 
 
