@@ -18,6 +18,7 @@ from multipark.benchmark.spec import BenchmarkSpec
 from multipark.benchmark.tables import Table
 from multipark.dataset.splits import TEST_SEED, VAL_SEED
 from multipark.io.errors import InputError
+from multipark.training.stage1_share import shared_stage1_step, stage1_source
 
 
 def shown_path(path: str | Path) -> str:
@@ -56,8 +57,6 @@ def machine_facts(train_threads: list[int], plan_threads: int) -> list[str]:
 def training_seconds(run_dir: Path) -> float | None:
     """Seconds of optimizer steps logged in ``train.csv`` (each row's ``sec_per_step`` times its steps), the
     steps another run took for this one (a shared stage 1: :func:`shared_stage1_step`) left out."""
-    from multipark.training.stage1_share import shared_stage1_step
-
     path = run_dir / "train.csv"
     if not path.exists():
         return None
@@ -71,20 +70,6 @@ def training_seconds(run_dir: Path) -> float | None:
             total += float(r["sec_per_step"]) * (step - prev)
             prev = step
     return total
-
-
-def read_stage1_source(run_dir: Path) -> str:
-    """The name of the run whose stage 1 this run folder took (``""``: its own)."""
-    from multipark.io.atomic import read_json
-    from multipark.training.stage1_share import SOURCE_FILE
-
-    path = run_dir / SOURCE_FILE
-    if not path.exists():
-        return ""
-    try:
-        return str(read_json(path).get("run") or "another run")
-    except (InputError, AttributeError):
-        return ""
 
 
 def last_logged_step(run_dir: Path) -> int:
@@ -165,9 +150,9 @@ def _budget_lines(spec: BenchmarkSpec, runs: list[Run], layout: Layout) -> list[
             step = last_logged_step(folder)
             status = f"step {step} of {c.total_steps}" if step else "not started"
         sec = training_seconds(folder)
-        shared = read_stage1_source(folder)
-        if shared:
-            status += f" (stage 1 from `{shared}`)"
+        shared = stage1_source(folder)
+        if shared is not None:
+            status += f" (stage 1 from `{shared.get('run') or 'another run'}`)"
         over = ", ".join(f"`{k}: {v}`" for k, v in r.overrides.items()) or "–"
         lines.append(f"| `{r.name}` | {', '.join(f'`{n}`' for n in r.names[1:]) or '–'} | {r.method} | `{r.base}` | "
                      f"{over} | {c.stage1_steps} | {c.stage2_steps} | {c.batch_size} | {status} | "

@@ -108,7 +108,7 @@ class Runner:
         """Train ``run`` to its end (resuming), unless it is done; returns ``final.pt`` (``None`` if unfinished).
 
         A run not started yet whose stage 1 one of ``others`` shares (and has finished) starts at its stage 2
-        from that run's ``stage1.pt`` (:func:`stage1_source`)."""
+        from that run's ``stage1.pt`` (:meth:`stage1_donor`)."""
         from multipark.training.resume import check_resume
         from multipark.training.stage1_share import SOURCE_FILE, start_from_stage1
         from multipark.training.train_loop import train
@@ -127,13 +127,12 @@ class Runner:
         write_json_atomic(folder / "benchmark.json", run_folder_record(run), indent=1)
         if not (folder / "last.pt").exists():
             (folder / SOURCE_FILE).unlink(missing_ok=True)  # left by a start killed before its last.pt
-            source = self.stage1_source(run, others)
+            source = self.stage1_donor(run, others)
             if source is not None:
                 try:
                     step = start_from_stage1(self.layout.run_dir(source.name), config, folder, name=source.name)
                     sys.stdout.write(f"benchmark: {run.name} takes its stage 1 ({step} steps) from {source.name}\n")
-                except InputError as e:
-                    (folder / SOURCE_FILE).unlink(missing_ok=True)
+                except InputError as e:  # raised before anything is written
                     sys.stdout.write(f"benchmark: {run.name} trains its own stage 1 ({e})\n")
         check_resume(config, folder)
         train_set, val_set = self._datasets(config)
@@ -143,7 +142,7 @@ class Runner:
         train(config, train_set, val_set, folder, resume=True)
         return final if final.exists() else None
 
-    def stage1_source(self, run: Run, others) -> Run | None:
+    def stage1_donor(self, run: Run, others) -> Run | None:
         """The first of ``others`` that shares ``run``'s stage 1 and has its ``stage1.pt`` (``None``: none)."""
         from multipark.training.stage1_share import shares_stage1
 

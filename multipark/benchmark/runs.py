@@ -92,9 +92,9 @@ def effective_config(spec: BenchmarkSpec, name: str, run: RunSpec) -> TrainConfi
                          field=f"{where}.base") from None
     # the camera fields, which a raster config's mapping leaves out, may be overridden too (a camera-mode run of
     # a raster base: model.input_mode: camera)
-    defaults = {**ModelConfig(input_mode="camera").to_dict(), "input_mode": ModelConfig().input_mode}
-    for k in CAMERA_FIELDS:
-        if isinstance(d.get("model"), dict):
+    if isinstance(d.get("model"), dict):
+        defaults = {**ModelConfig(input_mode="camera").to_dict(), "input_mode": ModelConfig().input_mode}
+        for k in CAMERA_FIELDS:
             d["model"].setdefault(k, defaults[k])
     try:
         explicit = apply_overrides(d, spec.common, "common") | apply_overrides(d, run.overrides, f"{where}.overrides")

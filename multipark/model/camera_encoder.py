@@ -83,7 +83,7 @@ class CameraBEV(nn.Module):
         # several planes: their features merged per cell to camera_features channels (one linear map)
         f, z = config.camera_features, len(grids)
         self.planes = nn.Conv2d(f * z, f, 1) if z > 1 else None
-        if self.planes is not None:  # starts as the first plane's features (channel f * z of the stack)
+        if self.planes is not None:  # starts as the floor plane: feature f is channel f * z of the stack
             with torch.no_grad():
                 self.planes.weight.zero_()
                 self.planes.bias.zero_()

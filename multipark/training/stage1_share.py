@@ -41,14 +41,19 @@ SHARING_METHODS = frozenset({"multipark"})  # methods whose criterion is known t
 SOURCE_FILE = "stage1_source.json"  # written into a run folder whose stage 1 came from another run
 
 
+def stage1_differences(a: TrainConfig, b: TrainConfig) -> list[str]:
+    """The dotted fields in which configs ``a`` and ``b`` differ that a stage-1 step reads."""
+    diff = config_differences(a.to_dict(), b.to_dict(), FREE_FIELDS + ("num_workers",))
+    return [d for d in diff if d not in STAGE2_ONLY]
+
+
 def shares_stage1(a: TrainConfig, b: TrainConfig) -> bool:
     """Whether runs of configs ``a`` and ``b`` take the same stage-1 steps and both have a stage 2."""
     if a.model.method not in SHARING_METHODS or b.model.method not in SHARING_METHODS:
         return False
     if a.stage2_steps <= 0 or b.stage2_steps <= 0:
         return False
-    diff = config_differences(a.to_dict(), b.to_dict(), FREE_FIELDS + ("num_workers",))
-    return set(diff) <= STAGE2_ONLY
+    return not stage1_differences(a, b)
 
 
 def start_from_stage1(source: str | Path, config: TrainConfig, out_dir: str | Path, name: str = "") -> int:
@@ -87,8 +92,7 @@ def start_from_stage1(source: str | Path, config: TrainConfig, out_dir: str | Pa
     state = load_checkpoint(ckpt)
     recorded = TrainConfig.from_dict(state["config"])
     if not shares_stage1(recorded, config):
-        diff = [d for d in config_differences(recorded.to_dict(), config.to_dict(), FREE_FIELDS + ("num_workers",))
-                if d not in STAGE2_ONLY]
+        diff = stage1_differences(recorded, config)
         raise InputError(f"was trained with another stage 1 ({', '.join(diff[:8]) or 'no stage 2 or another method'}"
                          " differ)", file=str(ckpt))
     if int(state["step"]) != config.stage1_steps:
@@ -132,15 +136,26 @@ def _relabel_last_lr(path: Path, step: int, lr: float) -> None:
         csv.writer(f).writerows(rows)
 
 
-def shared_stage1_step(run_dir: str | Path) -> int:
-    """The step up to which a run folder's steps were taken by another run (0 when its stage 1 is its own)."""
+def stage1_source(run_dir: str | Path) -> dict | None:
+    """The record of the run a run folder took its stage 1 from (``run``, ``folder``, ``step``), or ``None``
+    when its stage 1 is its own (or the record is unreadable)."""
     from multipark.io.atomic import read_json
 
     path = Path(run_dir) / SOURCE_FILE
     if not path.exists():
-        return 0
+        return None
     try:
-        return int(read_json(path).get("step", 0))
-    except (InputError, AttributeError, TypeError, ValueError):
+        record = read_json(path)
+    except InputError:
+        return None
+    return record if isinstance(record, dict) else None
+
+
+def shared_stage1_step(run_dir: str | Path) -> int:
+    """The step up to which a run folder's steps were taken by another run (0 when its stage 1 is its own)."""
+    record = stage1_source(run_dir) or {}
+    try:
+        return int(record.get("step", 0))
+    except (TypeError, ValueError):
         return 0
 
