@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields
+from pathlib import Path
 
 SAMPLE_KINDS = ("full", "shift", "along")  # the sample kinds a dataset holds (multipark.dataset.samples)
 
@@ -22,6 +23,8 @@ class DataSpec:
     workers: int = 2  # expert processes when a dataset has to be built
     max_points: int = 512  # obstacle outline points per sample for the EC-ESDF loss
     kinds: tuple[str, ...] = ("full", "shift", "along")  # sample kinds used for training
+    extra_train: tuple[dict, ...] = ()  # more training datasets, read with train_dir: a list of
+    # {dir: DIR, dataset: YAML}, each built from its recipe when missing (validation comes from train_dataset's)
 
     def __post_init__(self) -> None:
         self.kinds = tuple(self.kinds)
@@ -30,10 +33,29 @@ class DataSpec:
         bad = [k for k in self.kinds if k not in SAMPLE_KINDS]
         if bad or not self.kinds:
             raise ValueError(f"data.kinds: expected one or more of {', '.join(SAMPLE_KINDS)}, got {list(self.kinds)}")
+        self.extra_train = tuple(dict(e) if isinstance(e, dict) else e for e in self.extra_train)
+        dirs = [Path(self.train_dir).absolute()]
+        for n, e in enumerate(self.extra_train):
+            where = f"data.extra_train[{n}]"
+            if not isinstance(e, dict) or set(e) != {"dir", "dataset"}:
+                raise ValueError(f"{where}: expected a mapping with the keys dir and dataset, got {e!r}")
+            if not all(isinstance(e[k], str) and e[k] for k in ("dir", "dataset")):
+                raise ValueError(f"{where}: dir and dataset must be non-empty strings, got {e!r}")
+            if Path(e["dir"]).absolute() in dirs + [Path(self.val_dir).absolute()]:
+                raise ValueError(f"{where}: dir {e['dir']!r} is already a training or the validation directory")
+            dirs.append(Path(e["dir"]).absolute())
+
+    @property
+    def train_sources(self) -> list[tuple[str, str]]:
+        """``(directory, recipe)`` of every training dataset: ``train_dir`` first, then ``extra_train``."""
+        return [(self.train_dir, self.train_dataset)] + [(e["dir"], e["dataset"]) for e in self.extra_train]
 
     def to_dict(self) -> dict:
         d = asdict(self)
         d["kinds"] = list(self.kinds)
+        d["extra_train"] = [dict(e) for e in self.extra_train]
+        if not self.extra_train:
+            d.pop("extra_train")  # a config without extra datasets reads (and is fingerprinted) as before
         return d
 
     @classmethod

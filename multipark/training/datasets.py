@@ -10,8 +10,9 @@ from multipark.training.config import TrainConfig, resolve_config
 
 
 def data_recipes(config: TrainConfig):
-    """The dataset configs of ``config.data`` (training, validation or ``None``), checked against their
+    """The dataset configs of ``config.data``: ``(training, validation or None)``, checked against their
     directories before anything is built: a directory of another dataset is refused up front.
+    The training config is ``train_dataset``'s; :func:`train_recipes` gives every training dataset's.
 
     Raises:
         InputError: a recipe that is missing or uses a test seed, a folder of another dataset, or the
@@ -19,16 +20,10 @@ def data_recipes(config: TrainConfig):
     """
     from multipark.dataset.config import DatasetConfig
     from multipark.dataset.shards import check_dataset_dir
-    from multipark.dataset.splits import VAL_SEED, check_training_seed
+    from multipark.dataset.splits import VAL_SEED
 
     d = config.data
-    recipe = str(resolve_config(d.train_dataset))
-    train_cfg = DatasetConfig.from_yaml(recipe)
-    try:
-        check_training_seed(train_cfg.seed)
-    except InputError as e:
-        raise e.located(file=recipe) from None
-    check_dataset_dir(d.train_dir, train_cfg)
+    train_cfg = train_recipes(config)[0][1]
     val_cfg = None
     if d.val_scenes > 0:
         if Path(d.val_dir).absolute() == Path(d.train_dir).absolute():
@@ -38,6 +33,30 @@ def data_recipes(config: TrainConfig):
                                    "shift_starts": False, "along_starts": 0})
         check_dataset_dir(d.val_dir, val_cfg)
     return train_cfg, val_cfg
+
+
+def train_recipes(config: TrainConfig) -> list:
+    """``(directory, DatasetConfig)`` of every training dataset (``train_dir``, then ``extra_train``), each
+    recipe read, its seed checked and its directory checked against it.
+
+    Raises:
+        InputError: a recipe that is missing or uses a test seed, or a folder of another dataset.
+    """
+    from multipark.dataset.config import DatasetConfig
+    from multipark.dataset.shards import check_dataset_dir
+    from multipark.dataset.splits import check_training_seed
+
+    out = []
+    for folder, name in config.data.train_sources:
+        recipe = str(resolve_config(name))
+        cfg = DatasetConfig.from_yaml(recipe)
+        try:
+            check_training_seed(cfg.seed)
+        except InputError as e:
+            raise e.located(file=recipe) from None
+        check_dataset_dir(folder, cfg)
+        out.append((folder, cfg))
+    return out
 
 
 def prepare_data(config: TrainConfig, report: bool = True):
@@ -55,14 +74,18 @@ def prepare_data(config: TrainConfig, report: bool = True):
 
     d = config.data
     m = config.model
-    train_cfg, val_cfg = data_recipes(config)
-    if report:
-        sys.stdout.write(f"training data: {d.train_dir}\n")
-    build_dataset(d.train_dir, train_cfg, workers=d.workers)
-    _render_cameras(config, d.train_dir, report)
+    sources = train_recipes(config)
+    _, val_cfg = data_recipes(config)
+    for folder, cfg in sources:
+        if report:
+            sys.stdout.write(f"training data: {folder}\n")
+        build_dataset(folder, cfg, workers=d.workers)
+        _render_cameras(config, folder, report)
     opts = dict(bev=bev_config_of(m), max_segments=m.n_segments, pieces=m.n_pieces, max_points=d.max_points,
                 images=m.camera_mode)
-    train = ShardDataset(d.train_dir, kinds=d.kinds, cache=True, cache_dir=Path(d.train_dir) / ".items", **opts)
+    roots = [folder for folder, _ in sources]
+    train = ShardDataset(roots if len(roots) > 1 else roots[0], kinds=d.kinds, cache=True,
+                         cache_dir=Path(d.train_dir) / ".items", **opts)
     val = None
     if val_cfg is not None:
         if report:
