@@ -32,6 +32,7 @@ def main() -> None:
     ap.add_argument("--wall-s", type=float, default=None, help="the build's wall time [s]")
     ap.add_argument("--command", default="multipark dataset --config multipark/configs/dataset_default.yaml "
                                           "--out runs/data/train --workers 2")
+    ap.add_argument("--title", default="The default dataset")
     ap.add_argument("--out", default="")
     args = ap.parse_args()
     root = Path(args.root)
@@ -61,7 +62,7 @@ def main() -> None:
         except (OSError, ValueError, KeyError):
             pass
     c = config
-    lines = ["# The default dataset", "", f"Command: `{args.command}`", "",
+    lines = [f"# {args.title}", "", f"Command: `{args.command}`", "",
              f"Report: `python scripts/dataset_report.py {args.root}"
              + (f" --wall-s {args.wall_s:.0f}" if args.wall_s else "") + (f" --out {args.out}`" if args.out else "`"),
              "", f"- Machine: {platform.machine()}, Python {platform.python_version()}.",

@@ -191,7 +191,17 @@ def main() -> None:
     stage_min = {k: (sum(s * (b - a) for s, a, b, g in zip(sec[1:], steps[:-1], steps[1:], stage[1:]) if g == k)
                      + (sec[0] * steps[0] if stage[0] == k else 0.0)) / 60 for k in (1, 2)}
     config = yaml.safe_load(open(run / "config.yaml"))
-    ds = dataset_stats(config["data"]["train_dir"])
+    sources = [(config["data"]["train_dir"], config["data"].get("train_dataset", "dataset_default"))] + [
+        (e["dir"], e["dataset"]) for e in config["data"].get("extra_train", [])]
+    data_lines = []
+    for folder, recipe in sources:
+        ds = dataset_stats(folder)
+        seed = json.load(open(Path(folder) / "dataset.json"))["config"]["seed"]
+        data_lines.append(
+            f"- Data: `multipark/configs/{Path(recipe).stem}.yaml` (`{folder}`) — {ds['scenes']} generated scenes "
+            f"(seed {seed}), {ds['solved']} solved by the expert, {ds['dropped']} dropped {ds['drop_reasons'] or ''}; "
+            f"{ds['samples']} samples (full {ds['kinds']['full']}, gear-shift starts {ds['kinds']['shift']}, "
+            f"along-path starts {ds['kinds']['along']}).")
     n_params = sum(p.numel() for p in LearnedPlanner(Path(args.weights)).model.parameters())
 
     lines = ["# Model card: the shipped MultiPark checkpoint", "",
@@ -202,12 +212,7 @@ def main() -> None:
              f"{config['stage2_steps']} argmax-finetuning steps at global batch "
              f"{config['batch_size'] * config.get('processes', 1)} ({config.get('processes', 1)} process(es) x "
              f"{config['batch_size']}), seed "
-             f"{config['seed']}); {n_params:,} parameters.",
-             f"- Data: `multipark/configs/dataset_default.yaml` — {ds['scenes']} generated scenes (seed "
-             f"{json.load(open(Path(config['data']['train_dir']) / 'dataset.json'))['config']['seed']}), "
-             f"{ds['solved']} solved by the expert, {ds['dropped']} dropped {ds['drop_reasons'] or ''}; "
-             f"{ds['samples']} samples (full {ds['kinds']['full']}, gear-shift starts {ds['kinds']['shift']}, "
-             f"along-path starts {ds['kinds']['along']}).",
+             f"{config['seed']}); {n_params:,} parameters.", *data_lines,
              f"- Training time: {train_s / 60:.1f} min of optimizer steps (data generation excluded; the run's "
              f"train.csv, on the machine it trained on: this card's is {cpu_model()}, {os.cpu_count()} cores); "
              f"training: {config.get('processes', 1)} process(es) of {config['num_threads']} thread(s); stage 1 "

@@ -114,9 +114,11 @@ def _dataset_seed(root: str) -> int | None:
 
 def _data_lines(runs: list[Run], facts: DataFacts) -> list[str]:
     lines = []
-    for label, key in (("training", "train_dir"), ("validation", "val_dir")):
-        for root in dict.fromkeys(getattr(r.config.data, key) for r in runs):
-            if key == "val_dir" and all(r.config.data.val_scenes == 0 for r in runs if r.config.data.val_dir == root):
+    train_roots = [folder for r in runs for folder, _ in r.config.data.train_sources]  # train_dir and extra_train
+    for label, roots in (("training", train_roots), ("validation", [r.config.data.val_dir for r in runs])):
+        for root in dict.fromkeys(roots):
+            if label == "validation" and all(r.config.data.val_scenes == 0 for r in runs
+                                             if r.config.data.val_dir == root):
                 continue
             s = facts.stats(root)
             if s is None:
