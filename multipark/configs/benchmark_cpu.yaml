@@ -11,9 +11,12 @@
 # The ablations that change stage-2 settings only (Table III's modalities, "w/o imitation", "w/o
 # endpoint") take the same stage-1 steps as `multipark`: they start their stage 2 from its stage1.pt
 # (multipark/training/stage1_share.py), so each costs a stage 2, not a whole run.
+# The budget is the shipped checkpoint's (multipark_cpu: 40000 + 300 steps), so that every method is
+# compared converged as far as the shipped one is: about 80 min of optimizer steps a raster run on a
+# 2-core AMD EPYC, so the whole spec is many hours; train it run by run (--runs NAME --train-only).
 budget:
-  stage1_steps: 1000
-  stage2_steps: 100
+  stage1_steps: 40000
+  stage2_steps: 300
   stage2_methods: [multipark, goalstatus, onlyreg, parkingmlp]
   equal_steps: true
 seed: 0                    # training seed of every run (the suites use seed 1001, validation 1000)

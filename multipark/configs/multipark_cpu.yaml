@@ -1,14 +1,17 @@
 # MultiPark, default CPU configuration: the one the shipped checkpoint is trained with.
 #   multipark train --config multipark_cpu --out runs/multipark --export multipark/assets/multipark_default.pt
-# builds the default dataset (multipark/configs/dataset_default.yaml) and the validation set when
-# missing, then trains in 2 data-parallel processes of 1 CPU thread each (global batch 16, batches
-# grouped by path length): 28000 steps of teacher forcing, then 300 steps of argmax finetuning
-# (stage 2: the outcome losses on the model's own rollout; the minutes: multipark/assets/MODEL_CARD.md).
-# Stage 2 was chosen on two tuning sets (seeds 2024 and 3030, 100 mixed scenes per level each, never
-# the fixed suites; benchmarks/bench_beam.py, docs/benchmarks/retrain_tuning.md): after these 28000
-# steps the default planner parks 0.93 / 0.97 of the complex and 0.73 / 0.73 of the extreme scenes with
-# 300 steps, 0.90 / 0.93 and 0.65 / 0.71 with none, 0.93 / 0.96 and 0.68 / 0.76 with 600 (the earlier
-# checkpoint's choice: docs/benchmarks/stage2_tuning.md). stage2_steps: 0 is the ablation "w/o argmax finetuning".
+# builds the default dataset (multipark/configs/dataset_default.yaml), its extreme-parallel supplement
+# (multipark/configs/dataset_extreme_parallel.yaml) and the validation set when missing, then trains in
+# 2 data-parallel processes of 1 CPU thread each (global batch 16, batches grouped by path length):
+# 40000 steps of teacher forcing, then 300 steps of argmax finetuning (stage 2: the outcome losses on
+# the model's own rollout; the minutes: multipark/assets/MODEL_CARD.md).
+# The supplement and the 40000 steps (instead of the default dataset alone and 28000) were chosen on two
+# tuning sets (seeds 2024 and 3030, 100 mixed scenes per level each, never the fixed suites;
+# benchmarks/bench_beam.py, docs/benchmarks/supplement_tuning.md) by a rule written before the run
+# finished: the default planner parks 0.93 / 0.97 of the complex and 0.71 / 0.79 of the extreme scenes
+# with them, 0.93 / 0.97 and 0.73 / 0.73 without (differences within the sets' noise of about ±9 points).
+# Stage 2 was chosen on the same sets for the 28000-step run (docs/benchmarks/retrain_tuning.md): 300
+# steps against none or 600. stage2_steps: 0 is the ablation "w/o argmax finetuning".
 # Every field is documented in multipark/training/config.py, multipark/training/data_spec.py,
 # multipark/model/config.py, multipark/model/loss_config.py and multipark/training/perception_noise.py.
 data:
@@ -18,6 +21,8 @@ data:
   val_scenes: 120
   workers: 2
   max_points: 512
+  extra_train:             # read with train_dir: extreme parallel scenes, the hardest cell (the recipe's header)
+    - {dir: runs/data/extreme_parallel, dataset: dataset_extreme_parallel}
 model:
   bev_height: 200
   bev_width: 160
@@ -89,7 +94,7 @@ batch_size: 8              # per process: global batch 16
 processes: 2               # data-parallel processes (docs/benchmarks/train.md)
 num_workers: 0
 length_grouping: 10        # batches of similar path lengths: 4.2 instead of 6.6 decoded contexts per sample (multipark/training/batching.py)
-stage1_steps: 28000
+stage1_steps: 40000
 stage2_steps: 300          # argmax finetuning (header); 0 = "w/o argmax finetuning"
 lr: 0.0005
 stage2_lr: 0.0001

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import os
 from dataclasses import dataclass
 
@@ -61,7 +62,11 @@ def set_up(device: str) -> DistInfo:
 
 
 def tear_down(info: DistInfo) -> None:
+    """Destroy the group set_up created, after a collection: a ``DistributedDataParallel`` wrapper left in a
+    reference cycle would otherwise keep gloo's work objects until interpreter exit, where destroying
+    them can abort the process ("terminate called without an active exception")."""
     if info.owns_group and dist.is_initialized():
+        gc.collect()
         dist.destroy_process_group()
 
 
