@@ -27,7 +27,7 @@ def tiny_spec(root: Path, **changes) -> dict:
         "seed": 0,
         "common": {"data": {"train_dir": str(root / "data" / "train"), "train_dataset": str(root / "ds.yaml"),
                             "val_dir": str(root / "data" / "val"), "val_scenes": 0, "workers": 1,
-                            "max_points": 64},
+                            "max_points": 64, "extra_train": []},  # not multipark_cpu's supplement
                    "model": TINY_MODEL, "batch_size": 2, "warmup_steps": 1, "val_every": 0, "ckpt_every": 2,
                    "log_every": 1, "num_threads": 1, "loss.rollout_top_k": 1},
         "suites": {"dir": str(root / "suites"), "count": 1, "scenes": 1},
