@@ -31,7 +31,7 @@ from multipark.planner.selection import CandidateSelector, SelectionConfig
 from multipark.planner.start_check import start_overlaps
 from multipark.scenes.generator import generate_scenes
 
-POSE_TOL = 1e-6  # [m], [rad]
+POSE_TOL = 1e-5  # [m], [rad]: float32 decoding of differently sized batches differs by ~1e-7 a chunk, summed along a path
 
 
 @dataclass
