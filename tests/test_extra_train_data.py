@@ -48,3 +48,14 @@ def test_a_bad_extra_dataset_entry_is_refused_naming_it(entry, words):
     with pytest.raises(ValueError, match=r"data\.extra_train\[0\]") as e:
         DataSpec(extra_train=[entry])
     assert words in str(e.value)
+
+
+def test_a_missing_extra_recipe_is_named_by_its_field(tmp_path):
+    from multipark.io.errors import InputError
+
+    main = _recipe(tmp_path / "main.yaml", 5, "perpendicular")
+    data = dict(train_dir=str(tmp_path / "train"), train_dataset=main, val_scenes=0, workers=1, max_points=64,
+                extra_train=[{"dir": str(tmp_path / "more"), "dataset": str(tmp_path / "nothere.yaml")}])
+    with pytest.raises(InputError, match=r"nothere\.yaml: field 'data\.extra_train\[0\]\.dataset': no such config"):
+        prepare_data(TrainConfig(data=data, progress=False), report=False)
+    assert not (tmp_path / "train").exists()  # refused before anything is built

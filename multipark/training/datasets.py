@@ -47,8 +47,12 @@ def train_recipes(config: TrainConfig) -> list:
     from multipark.dataset.splits import check_training_seed
 
     out = []
-    for folder, name in config.data.train_sources:
-        recipe = str(resolve_config(name))
+    for n, (folder, name) in enumerate(config.data.train_sources):
+        try:
+            recipe = str(resolve_config(name))
+        except InputError as e:
+            field = "data.train_dataset" if n == 0 else f"data.extra_train[{n - 1}].dataset"
+            raise InputError(e.reason, file=e.file, field=field) from None
         cfg = DatasetConfig.from_yaml(recipe)
         try:
             check_training_seed(cfg.seed)
