@@ -9,30 +9,28 @@ from multipark.io.errors import InputError
 from multipark.training.config import TrainConfig, resolve_config
 
 
-def data_recipes(config: TrainConfig):
-    """The dataset configs of ``config.data``: ``(training, validation or None)``, checked against their
-    directories before anything is built: a directory of another dataset is refused up front.
-    The training config is ``train_dataset``'s; :func:`train_recipes` gives every training dataset's.
+def val_recipe(config: TrainConfig, train_cfg):
+    """The validation dataset config of ``config.data`` (``None`` without validation scenes): ``train_cfg``
+    (the ``train_dataset`` recipe) with the validation seed and full samples only, checked against its
+    directory before anything is built.
 
     Raises:
-        InputError: a recipe that is missing or uses a test seed, a folder of another dataset, or the
-            validation folder naming the training folder.
+        InputError: the validation folder naming the training folder, or a folder of another dataset.
     """
     from multipark.dataset.config import DatasetConfig
     from multipark.dataset.shards import check_dataset_dir
     from multipark.dataset.splits import VAL_SEED
 
     d = config.data
-    train_cfg = train_recipes(config)[0][1]
-    val_cfg = None
-    if d.val_scenes > 0:
-        if Path(d.val_dir).absolute() == Path(d.train_dir).absolute():
-            raise InputError("data.val_dir names the training directory; validation scenes need their own",
-                             file=d.val_dir)
-        val_cfg = DatasetConfig(**{**train_cfg.to_dict(), "scenes": d.val_scenes, "seed": VAL_SEED,
-                                   "shift_starts": False, "along_starts": 0})
-        check_dataset_dir(d.val_dir, val_cfg)
-    return train_cfg, val_cfg
+    if d.val_scenes <= 0:
+        return None
+    if Path(d.val_dir).absolute() == Path(d.train_dir).absolute():
+        raise InputError("data.val_dir names the training directory; validation scenes need their own",
+                         file=d.val_dir)
+    val_cfg = DatasetConfig(**{**train_cfg.to_dict(), "scenes": d.val_scenes, "seed": VAL_SEED,
+                               "shift_starts": False, "along_starts": 0})
+    check_dataset_dir(d.val_dir, val_cfg)
+    return val_cfg
 
 
 def train_recipes(config: TrainConfig) -> list:
@@ -78,8 +76,8 @@ def prepare_data(config: TrainConfig, report: bool = True):
 
     d = config.data
     m = config.model
-    sources = train_recipes(config)
-    _, val_cfg = data_recipes(config)
+    sources = train_recipes(config)  # every recipe and folder checked before anything is built
+    val_cfg = val_recipe(config, sources[0][1])
     for folder, cfg in sources:
         if report:
             sys.stdout.write(f"training data: {folder}\n")
