@@ -39,6 +39,7 @@ class TrainConfig:
     stage2_steps: int = 800  # argmax-finetuning steps (Eq. 8); 0 = ablation "w/o argmax finetuning"
     lr: float = 5e-4  # peak AdamW learning rate of stage 1
     stage2_lr: float = 1e-4  # peak learning rate of stage 2
+    stage2_min_segments: int = 0  # > 0: stage-2 batches only from samples whose expert path has at least this many gear segments (multipark/training/stage2_focus.py); 0: every sample
     min_lr_ratio: float = 0.05  # each stage's cosine decay ends at this fraction of its peak
     warmup_steps: int = 200  # linear warmup at the start of stage 1
     weight_decay: float = 0.01  # AdamW decoupled weight decay, on weight matrices only
@@ -111,6 +112,8 @@ class TrainConfig:
         d["model"] = self.model.to_dict()
         d["data"] = self.data.to_dict()
         d["betas"] = list(self.betas)
+        if not self.stage2_min_segments:
+            d.pop("stage2_min_segments")  # a config without the option reads (and is fingerprinted) as before
         return d
 
     @classmethod
@@ -129,7 +132,7 @@ class TrainConfig:
 # smallest allowed values of the counting fields (the step counts and batch_size are checked above)
 _AT_LEAST = {"log_every": 1, "ckpt_every": 1, "val_batch_size": 1, "val_top_k": 1, "val_every": 0,
              "val_max_samples": 0, "warmup_steps": 0, "num_threads": 0, "num_workers": 0, "length_grouping": 0, "seed": 0,
-             "processes": 1}
+             "processes": 1, "stage2_min_segments": 0}
 
 
 def resolve_config(name: str | Path) -> Path:

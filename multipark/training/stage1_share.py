@@ -32,7 +32,7 @@ from multipark.training.schedule import lr_multiplier
 
 # dotted config fields that no stage-1 step reads
 STAGE2_ONLY = frozenset({
-    "stage2_steps", "stage2_lr",
+    "stage2_steps", "stage2_lr", "stage2_min_segments",
     "loss.imitation_weight", "loss.outcome_weight", "loss.w_endpoint", "loss.w_collision",
     "loss.endpoint_heading_weight", "loss.endpoint_delta", "loss.collision_per_pose",
     "loss.outcome_modalities", "loss.rollout_top_k",

@@ -70,6 +70,10 @@ class SyntheticParkingDataset(Dataset):
     def __len__(self) -> int:
         return self.n
 
+    def segment_counts(self) -> list[int]:
+        """Per item, the segments of its GT path (1-3; as :meth:`ShardDataset.segment_counts`)."""
+        return [min(len(self._path(np.random.default_rng([self.seed, i]))), self.cfg.n_segments) for i in range(self.n)]
+
     def _path(self, rng: np.random.Generator) -> list[tuple[int, float, np.ndarray]]:
         """Segments ``(gear, ds, kappa)`` of a random manoeuvre."""
         cfg, km = self.cfg, self.vehicle.max_curvature * 0.95
