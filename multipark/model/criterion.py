@@ -20,6 +20,7 @@ query in the GT first gear. ``outcome_modalities`` picks which rollouts the outc
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
@@ -51,6 +52,15 @@ def sigmoid_focal_loss(logits: Tensor, target: Tensor, alpha: float, gamma: floa
     return (a_t * ce * (1 - p_t) ** gamma).mean()
 
 
+def grown_outline(outline, margin: float) -> np.ndarray:
+    """The ``(N, 2)`` polygon ``outline`` grown outward by ``margin`` [m] (mitred corners: a rectangle stays one)."""
+    from shapely.geometry import Polygon
+    from shapely.geometry.polygon import orient
+
+    grown = orient(Polygon(np.asarray(outline, dtype=float)).buffer(float(margin), join_style=2))  # 2: mitre; CCW
+    return np.asarray(grown.exterior.coords, dtype=float)[:-1]
+
+
 class MultiParkCriterion(nn.Module):
     """Losses of both stages; ``weights(stage)`` gives the weight of each returned term."""
 
@@ -65,6 +75,10 @@ class MultiParkCriterion(nn.Module):
         self.cfg = loss
         self.model_cfg = model
         self.esdf = EgoESDF(outline, mode=loss.esdf_mode, resolution=loss.esdf_resolution)
+        # the outcome loss's collision term may keep a margin (loss.collision_margin): the EC-ESDF of the grown
+        # body; validation's collision figures keep the body's own (self.esdf), so stage 1 does not read it
+        self.outcome_esdf = self.esdf if not loss.collision_margin else EgoESDF(
+            grown_outline(outline, loss.collision_margin), mode=loss.esdf_mode, resolution=loss.esdf_resolution)
         self.weight_dict = {"loss_wpt": loss.w_waypoint, "loss_cur": loss.w_curvature, "loss_prob": loss.w_score,
                             "loss_val": loss.w_validity, "loss_occ": loss.w_occ, "loss_psd": loss.w_psd,
                             "loss_endpoint": loss.outcome_weight * loss.w_endpoint,
@@ -143,7 +157,7 @@ class MultiParkCriterion(nn.Module):
                                 self.cfg.endpoint_heading_weight, self.cfg.endpoint_delta)
             out["loss_endpoint"] = _masked_mean(end, select)
         if self.cfg.w_collision > 0.0:
-            col = collision_loss(self.esdf, rollout["waypoints"], rollout["segment_mask"],
+            col = collision_loss(self.outcome_esdf, rollout["waypoints"], rollout["segment_mask"],
                                  batch["obstacle_points"].to(rollout["waypoints"].dtype), batch["obstacle_mask"],
                                  self.cfg.collision_per_pose)
             out["loss_collision"] = _masked_mean(col, select)

@@ -33,6 +33,7 @@ class LossConfig:
     endpoint_heading_weight: float = 4.0  # endpoint loss = x_t² + y_t² + this · 2(1 - cos ψ_t)
     endpoint_delta: float | None = 1.0  # Huber transition of the endpoint loss [m]; null = literal ‖p_t‖² (outcome.py)
     collision_per_pose: bool = True  # collision loss averaged over the driven waypoints; false = literal sum
+    collision_margin: float = 0.0  # [m] the stage-2 collision loss's EC-ESDF is that of the body grown by this (a distance kept to obstacles; criterion.py); 0 = the body itself
     outcome_modalities: str = "all"  # rollouts under the outcome loss: none | winner | non_winner | all
     # ("none": stage 2 keeps only the imitation terms, i.e. more teacher forcing at the stage-2 learning rate)
     rollout_top_k: int = 15  # first-segment queries per gear that start a rollout in stage 2 (15 = all)
@@ -47,9 +48,14 @@ class LossConfig:
             raise ValueError(f"loss.heatmap_loss must be 'bce' or 'focal', got {self.heatmap_loss!r}")
         if self.esdf_mode not in ("grid", "analytic"):
             raise ValueError(f"loss.esdf_mode must be 'grid' or 'analytic', got {self.esdf_mode!r}")
+        if not 0.0 <= self.collision_margin <= 1.0:
+            raise ValueError(f"loss.collision_margin must be within [0, 1] m, got {self.collision_margin}")
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        d = asdict(self)
+        if not self.collision_margin:
+            d.pop("collision_margin")  # a config without the margin reads (and is fingerprinted) as before
+        return d
 
     @classmethod
     def from_dict(cls, d: dict) -> LossConfig:

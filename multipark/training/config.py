@@ -110,6 +110,7 @@ class TrainConfig:
     def to_dict(self) -> dict:
         d = asdict(self)
         d["model"] = self.model.to_dict()
+        d["loss"] = self.loss.to_dict()
         d["data"] = self.data.to_dict()
         d["betas"] = list(self.betas)
         if not self.stage2_min_segments:

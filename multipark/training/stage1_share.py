@@ -35,7 +35,7 @@ STAGE2_ONLY = frozenset({
     "stage2_steps", "stage2_lr", "stage2_min_segments",
     "loss.imitation_weight", "loss.outcome_weight", "loss.w_endpoint", "loss.w_collision",
     "loss.endpoint_heading_weight", "loss.endpoint_delta", "loss.collision_per_pose",
-    "loss.outcome_modalities", "loss.rollout_top_k",
+    "loss.outcome_modalities", "loss.rollout_top_k", "loss.collision_margin",
 })  # (loss.esdf_* would be too, but the validation's collision figures of stage 1 read them)
 SHARING_METHODS = frozenset({"multipark"})  # methods whose criterion is known to keep to STAGE2_ONLY
 SOURCE_FILE = "stage1_source.json"  # written into a run folder whose stage 1 came from another run
