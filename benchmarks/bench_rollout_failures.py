@@ -106,7 +106,7 @@ def main() -> None:
     for label, path, tally, clear in rows:
         for key in sorted(k for k in tally if k != "all") + ["all"]:
             med = f"{np.median(clear[key]):.2f}" if clear[key] else "–"
-            lines.append(f"| {label} | {key} | " + " | ".join(str(tally[key][c]) for c in CLASSES) + f" | {med} |")
+            lines.append(f"| {label} (`{path}`) | {key} | " + " | ".join(str(tally[key][c]) for c in CLASSES) + f" | {med} |")
     text = "\n".join(lines) + "\n"
     print(text)
     if args.out:

@@ -346,3 +346,19 @@ def test_table_ic_trains_and_plans_a_camera_mode_run_of_a_raster_base(root, caps
     assert "camera input" in table and "MultiPark" in table and "Expert" in table
     assert "CL succ. (%)" in table and (out / "plans" / "mp_cam" / "drives-normal.json").exists()
     assert "### Table Ic" in (out / "results.md").read_text()
+
+
+def test_overrides_may_set_the_fields_a_base_leaves_at_their_defaults(root):
+    """``stage2_min_segments``, ``loss.collision_margin`` and ``data.extra_train`` are left out of a config's
+    mapping at their defaults (old fingerprints stay); a run's overrides may still set them."""
+    from multipark.benchmark.runs import effective_config, fingerprint
+    from multipark.benchmark.spec import load_spec
+
+    runs = {"mp": {"base": "multipark_cpu"},
+            "mp_aimed": {"base": "multipark_cpu", "overrides": {"stage2_min_segments": 3,
+                                                                "loss.collision_margin": 0.1}}}
+    spec = load_spec(write_spec(root, tiny_spec(root, runs=runs, tables={"I": {"rows": {"MultiPark": "mp"}}})))
+    plain, aimed = (effective_config(spec, n, spec.runs[n]) for n in ("mp", "mp_aimed"))
+    assert plain.stage2_min_segments == 0 and plain.loss.collision_margin == 0.0 and plain.data.extra_train == ()
+    assert aimed.stage2_min_segments == 3 and aimed.loss.collision_margin == 0.1
+    assert "stage2_min_segments" not in plain.to_dict() and fingerprint(plain) != fingerprint(aimed)

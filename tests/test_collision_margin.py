@@ -43,3 +43,25 @@ def test_the_margin_is_a_stage2_field_absent_from_configs_without_it():
     assert shares_stage1(plain, with_margin)
     with pytest.raises(ValueError, match="collision_margin"):
         LossConfig(collision_margin=-0.1)
+
+
+def test_the_margin_changes_the_stage2_collision_loss_only(tmp_path):
+    """Same data, weights and seeds: stage-1 losses are equal with and without the margin; the stage-2
+    collision loss is larger with it."""
+    import csv
+
+    from multipark.training import NoiseConfig, SyntheticParkingDataset, train
+
+    ds = SyntheticParkingDataset(12, tiny_config(), seed=3, n_points=64)
+
+    def run(margin: float, name: str) -> list[dict]:
+        cfg = TrainConfig(model=tiny_config(), loss=LossConfig(rollout_top_k=2, collision_margin=margin),
+                          noise=NoiseConfig(enabled=False), batch_size=4, stage1_steps=2, stage2_steps=2,
+                          warmup_steps=1, log_every=1, val_every=0, ckpt_every=1000, progress=False, num_threads=1)
+        train(cfg, ds, None, tmp_path / name)
+        with (tmp_path / name / "train.csv").open() as f:
+            return list(csv.DictReader(f))
+
+    plain, grown = run(0.0, "plain"), run(0.5, "grown")
+    assert [r["loss"] for r in plain[:2]] == [r["loss"] for r in grown[:2]]  # stage 1 reads no margin
+    assert float(grown[2]["loss_collision"]) > float(plain[2]["loss_collision"])  # the first stage-2 step

@@ -65,22 +65,31 @@ def test_stage2_reads_only_the_long_samples_and_stage1_is_unchanged(tmp_path):
     assert not set(plain.read[n1:]) <= long  # (without the option it reads others too)
 
 
-def test_a_focused_run_resumed_across_the_stage_switch_ends_as_the_run_trained_whole(tmp_path):
+@pytest.mark.parametrize("kw, stop", [
+    ({"stage2_min_segments": 2}, 5),  # stopped inside stage 2
+    ({"stage2_min_segments": 2, "length_grouping": 2}, 5),
+    ({"stage2_min_segments": 3}, 3),  # stopped at the stage switch; the 3-segment subset wraps within stage 2
+    ({"stage2_min_segments": 3, "stage1_steps": 0}, 2),  # stage 2 from step 0
+])
+def test_a_focused_run_resumed_ends_as_the_run_trained_whole(tmp_path, kw, stop):
     ds = SyntheticParkingDataset(24, tiny_config(), seed=3, n_points=64)
-    for cfg in (_config(stage2_min_segments=2), _config(stage2_min_segments=2, length_grouping=2)):
-        name = f"g{cfg.length_grouping}"
-        whole = train(cfg, ds, None, tmp_path / name / "whole")
-        half = train(_config(**{**_kw(cfg), "stop_at_step": 5}), ds, None, tmp_path / name / "half")
-        assert load_checkpoint(half)["step"] == 5
-        resumed = train(cfg, ds, None, tmp_path / name / "half", resume=True)
-        a, b = load_checkpoint(whole), load_checkpoint(resumed)
-        assert a["step"] == b["step"] == 7
-        for k, p in a["model"].items():
-            assert torch.equal(p, b["model"][k]), k
+    if kw["stage2_min_segments"] == 3:
+        assert sum(n >= 3 for n in ds.segment_counts()) < 4 * 4  # fewer samples than stage 2 reads: it wraps
+    whole = train(_config(**kw), ds, None, tmp_path / "whole")
+    half = train(_config(stop_at_step=stop, **kw), ds, None, tmp_path / "half")
+    assert load_checkpoint(half)["step"] == stop
+    resumed = train(_config(**kw), ds, None, tmp_path / "half", resume=True)
+    a, b = load_checkpoint(whole), load_checkpoint(resumed)
+    assert a["step"] == b["step"] == _config(**kw).total_steps
+    for k, p in a["model"].items():
+        assert torch.equal(p, b["model"][k]), k
 
 
-def _kw(cfg: TrainConfig) -> dict:
-    return {"stage2_min_segments": cfg.stage2_min_segments, "length_grouping": cfg.length_grouping}
+def test_a_subset_too_small_is_refused_before_stage1_runs(tmp_path):
+    ds = SyntheticParkingDataset(24, tiny_config(), seed=3, n_points=64)
+    with pytest.raises(ValueError, match="no training sample has that many segments"):
+        train(_config(stage2_min_segments=9), ds, None, tmp_path / "run")
+    assert not (tmp_path / "run" / "last.pt").exists()  # nothing trained
 
 
 def test_the_option_is_a_stage2_field_and_absent_from_old_configs():

@@ -96,6 +96,12 @@ def effective_config(spec: BenchmarkSpec, name: str, run: RunSpec) -> TrainConfi
         defaults = {**ModelConfig(input_mode="camera").to_dict(), "input_mode": ModelConfig().input_mode}
         for k in CAMERA_FIELDS:
             d["model"].setdefault(k, defaults[k])
+    # so are the fields a config's mapping leaves out at their defaults (to keep old fingerprints)
+    d.setdefault("stage2_min_segments", 0)
+    if isinstance(d.get("loss"), dict):
+        d["loss"].setdefault("collision_margin", 0.0)
+    if isinstance(d.get("data"), dict):
+        d["data"].setdefault("extra_train", [])
     try:
         explicit = apply_overrides(d, spec.common, "common") | apply_overrides(d, run.overrides, f"{where}.overrides")
         method = ModelConfig.from_dict(d["model"]).method

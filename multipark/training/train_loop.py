@@ -34,9 +34,9 @@ from multipark.training.config import TrainConfig, save_config
 from multipark.training.logger import TrainLogger
 from multipark.training.perception_noise import PerceptionNoise
 from multipark.training.schedule import lr_multiplier
+from multipark.training.stage2_focus import stage_dataset
 from multipark.training.step import train_step
 from multipark.training.validation import ValHook, validate
-from multipark.training.stage2_focus import stage_dataset
 from multipark.training.warm_start import warm_start
 
 LOSS_COLUMNS = ("loss",) + IMITATION_KEYS + HEATMAP_KEYS + OUTCOME_KEYS + ("grad_norm",)
@@ -157,16 +157,15 @@ def _train(config: TrainConfig, dataset_train: Dataset, dataset_val: Dataset | N
     t_last, steps_since = time.perf_counter(), 0
     model.train()
     focus = config.stage2_min_segments > 0 and config.stage2_steps > 0
-    stage2_data = None  # focus: stage 2's own samples (multipark/training/stage2_focus.py)
+    if focus:  # stage 2's own samples (multipark/training/stage2_focus.py), checked before stage 1 runs
+        stage2_data = stage_dataset(dataset_train, config.stage2_min_segments, 2)
+        per_epoch2 = len(stage2_data) // (config.batch_size * info.world_size)
+        if per_epoch2 == 0:
+            raise ValueError(f"stage2_min_segments={config.stage2_min_segments}: {len(stage2_data)} samples "
+                             f"are fewer than one global batch ({config.batch_size} x {info.world_size})")
     while step < end:
         data, epoch, skip = dataset_train, *divmod(step, per_epoch)
         if focus and config.stage(step) == 2:
-            if stage2_data is None:
-                stage2_data = stage_dataset(dataset_train, config.stage2_min_segments, 2)
-                per_epoch2 = len(stage2_data) // (config.batch_size * info.world_size)
-                if per_epoch2 == 0:
-                    raise ValueError(f"stage2_min_segments={config.stage2_min_segments}: {len(stage2_data)} samples "
-                                     f"are fewer than one global batch ({config.batch_size} x {info.world_size})")
             data, epoch, skip = stage2_data, *divmod(step - config.stage1_steps, per_epoch2)
         for batch in epoch_loader(data, config, epoch, skip, info):
             stage = config.stage(step)

@@ -45,7 +45,8 @@ class ParkingMLPCriterion(PathCriterion):
                 losses["loss_endpoint"] = _masked_mean(end, select)
             if self.cfg.w_collision > 0.0:
                 mask = torch.ones(poses.shape[:2] + (1,), dtype=torch.bool, device=poses.device)
-                col = collision_loss(self.esdf, poses.unsqueeze(2), mask, batch["obstacle_points"].to(poses.dtype),
-                                     batch["obstacle_mask"], self.cfg.collision_per_pose)
+                col = collision_loss(self.outcome_esdf, poses.unsqueeze(2), mask,
+                                     batch["obstacle_points"].to(poses.dtype), batch["obstacle_mask"],
+                                     self.cfg.collision_per_pose)
                 losses["loss_collision"] = _masked_mean(col, select)
         return losses
