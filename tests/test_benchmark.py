@@ -315,7 +315,9 @@ def test_a_stage2_ablation_takes_its_stage1_from_the_full_run(root, capsys):
     rows = {name: list(csv.DictReader((d / "train.csv").open())) for name, d in (("mp", mp), ("w", winner))}
     assert [int(r["step"]) for r in rows["w"]] == [1, 2, 3, 4, 5]
     assert rows["w"][:3] == rows["mp"][:3] and rows["w"][3]["loss"] != rows["mp"][3]["loss"]
-    assert 0 < training_seconds(winner) < training_seconds(mp)  # its own stage 2 only
+    own = sum(float(r["sec_per_step"]) for r in rows["w"][3:])  # its own stage 2 only (one row a step)
+    assert 0 < training_seconds(winner) == pytest.approx(own)
+    assert training_seconds(mp) == pytest.approx(sum(float(r["sec_per_step"]) for r in rows["mp"]))
     loaded = load_spec(path)
     lines = "\n".join(_budget_lines(loaded, list(dict.fromkeys(resolve_runs(loaded).values())), Layout(out)))
     assert "done (stage 1 from `mp`)" in lines
