@@ -11,7 +11,7 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from multipark.benchmark.spec import BenchmarkSpec, RunSpec
@@ -70,6 +70,15 @@ def apply_overrides(d: dict, overrides: dict, where: str) -> set[str]:
     return done
 
 
+def _fill_missing(d: dict, full: dict) -> None:
+    """Add to the config mapping ``d`` every field of ``full`` (every field at its default) that it lacks."""
+    for k, v in full.items():
+        if k not in d:
+            d[k] = v
+        elif isinstance(v, dict) and isinstance(d[k], dict) and k not in FREE_FORM:
+            _fill_missing(d[k], v)
+
+
 def fingerprint(config: TrainConfig) -> str:
     """A short hash of the effective config, :data:`NOT_FINGERPRINTED` fields left out."""
     d = {k: v for k, v in config.to_dict().items() if k not in NOT_FINGERPRINTED}
@@ -96,12 +105,8 @@ def effective_config(spec: BenchmarkSpec, name: str, run: RunSpec) -> TrainConfi
         defaults = {**ModelConfig(input_mode="camera").to_dict(), "input_mode": ModelConfig().input_mode}
         for k in CAMERA_FIELDS:
             d["model"].setdefault(k, defaults[k])
-    # so are the fields a config's mapping leaves out at their defaults (to keep old fingerprints)
-    d.setdefault("stage2_min_segments", 0)
-    if isinstance(d.get("loss"), dict):
-        d["loss"].setdefault("collision_margin", 0.0)
-    if isinstance(d.get("data"), dict):
-        d["data"].setdefault("extra_train", [])
+    # so are the other fields a config's mapping leaves out at their defaults (to keep old fingerprints)
+    _fill_missing(d, json.loads(json.dumps(asdict(TrainConfig()))))
     try:
         explicit = apply_overrides(d, spec.common, "common") | apply_overrides(d, run.overrides, f"{where}.overrides")
         method = ModelConfig.from_dict(d["model"]).method
