@@ -268,3 +268,26 @@ def test_camera_heights_and_head_skip_build_train_and_round_trip(rig_file):
     for bad in ((), (0.0, 0.0), (-0.5,), (4.0,)):
         with pytest.raises(ValueError, match="camera_heights"):
             camera_config(rig_file, camera_heights=bad)
+
+
+def test_head_decoder_starts_neutral_learns_and_round_trips(rig_file):
+    torch.manual_seed(3)
+    plain_cfg = camera_config(rig_file, bev_height=30, bev_width=27)  # odd stage sizes: the decoder crops
+    cfg = camera_config(rig_file, bev_height=30, bev_width=27, camera_head_decoder=True)
+    assert "camera_head_decoder" not in plain_cfg.to_dict()  # camera configs without it read as before
+    assert cfg.to_dict()["camera_head_decoder"] is True and ModelConfig.from_dict(cfg.to_dict()) == cfg
+    plain, model = build_model(plain_cfg), build_model(cfg)
+    extra = set(model.state_dict()) - set(plain.state_dict())
+    assert extra and all(".head_decoder." in k for k in extra)
+    model.load_state_dict(plain.state_dict(), strict=False)  # a warm start from a model without it
+    b = synthetic_batch(cfg, 2)
+    images = images_for(cfg, 2)
+    with torch.no_grad():
+        want = plain(b["bev"], b["target_pose"], torch.zeros(2, 1, 3), images=images)
+        got = model(b["bev"], b["target_pose"], torch.zeros(2, 1, 3), images=images)
+    for key in ("occ_logits", "psd_logits"):
+        assert got[key].shape == (2, 30, 27)
+        assert torch.equal(got[key], want[key])  # the zero-initialised output adds nothing at first
+    out = model(b["bev"], b["target_pose"], torch.zeros(2, 1, 3), images=images)
+    (out["occ_logits"] - torch.ones_like(out["occ_logits"])).square().mean().backward()
+    assert model.encoder.bev_encoder.head_decoder.out.weight.grad.abs().sum() > 0

@@ -182,10 +182,11 @@ def _save(path, cfg):
 
 @pytest.fixture(scope="module", params=["flat", "planes+skip"])
 def camera_ckpt(tmp_path_factory, request):
-    """A camera checkpoint: the flat-floor IPM, or two IPM planes and the heads' skips (their weights
-    drawn at random, not at their neutral start, so that the graph's use of them shows)."""
+    """A camera checkpoint: the flat-floor IPM, or two IPM planes, the heads' skips and their U-Net decoder
+    (their weights drawn at random, not at their neutral start, so that the graph's use of them shows)."""
     folder = tmp_path_factory.mktemp("onnx-camera")
-    extra = {} if request.param == "flat" else dict(camera_heights=(0.0, 0.7), camera_head_skip=True)
+    extra = {} if request.param == "flat" else dict(camera_heights=(0.0, 0.7), camera_head_skip=True,
+                                                             camera_head_decoder=True)
     cfg = tiny_config(input_mode="camera", camera_rig=str(write_tiny_rig(folder)), camera_channels=(8, 8, 16),
                       camera_features=8, n_segments=3, **extra)
     path = _save(folder / "camera.pt", cfg)
@@ -193,7 +194,7 @@ def camera_ckpt(tmp_path_factory, request):
         state = torch.load(path)
         gen = torch.Generator().manual_seed(1)
         for k, v in state["model"].items():
-            if ".planes." in k or "_skip." in k:
+            if ".planes." in k or "_skip." in k or ".head_decoder." in k:
                 state["model"][k] = torch.randn(v.shape, generator=gen) * 0.3
         torch.save(state, path)
     return path

@@ -77,6 +77,44 @@ class SkipHead(nn.Module):
         return self.out(F.relu(self.conv(x)))[:, 0]
 
 
+class HeadDecoder(nn.Module):
+    """A U-Net decoder for the heatmap heads: the deepest features upsampled by 2 per encoder stage, each time
+    joined with that stage's input (the last: the encoder's own input, at full resolution), to OCC and PSD
+    logits added to the heads'.
+
+    Each step: bilinear upsampling, concatenation with the skip, ``conv3x3 -> GN -> ReLU``; each block as
+    wide as its skip (the full-resolution one a quarter of the input's width), never under ``min_width``.
+    The final 1x1 convolution starts at zero, so a network warm-started from one without it starts with
+    its heads' logits unchanged.
+    """
+
+    def __init__(self, chans: tuple[int, ...], min_width: int = 8) -> None:
+        """``chans``: the encoder's widths, input first (``(C_in, C_1, ..., C_deepest)``)."""
+        super().__init__()
+        blocks, c_prev = [], chans[-1]
+        for n, c_skip in enumerate(reversed(chans[:-1])):
+            last = n == len(chans) - 2  # the encoder's input: full resolution, the narrowest block
+            width = max(min_width, c_skip // 4 if last else c_skip)
+            blocks.append(nn.Sequential(nn.Conv2d(c_prev + c_skip, width, 3, padding=1, bias=False), _norm(width),
+                                        nn.ReLU()))
+            c_prev = width
+        self.blocks = nn.ModuleList(blocks)
+        self.out = nn.Conv2d(c_prev, 2, 1)
+        nn.init.zeros_(self.out.weight)
+        nn.init.zeros_(self.out.bias)
+
+    def forward(self, levels: list[Tensor]) -> tuple[Tensor, Tensor]:
+        """``levels``: the encoder's input ``(B, C_in, H, W)`` and every stage's output, shallowest first ->
+        OCC and PSD logits ``(B, H, W)`` each."""
+        x = levels[-1]
+        for block, skip in zip(self.blocks, reversed(levels[:-1])):
+            x = F.interpolate(x, scale_factor=2.0, mode="bilinear", align_corners=False)
+            x = x[..., :skip.shape[-2], :skip.shape[-1]]  # a stage of odd size rounds up: crop to the skip
+            x = block(torch.cat([x, skip], dim=1))
+        y = self.out(x)
+        return y[:, 0], y[:, 1]
+
+
 class BEVEncoder(nn.Module):
     """BEV rasters (or camera features on the BEV grid) -> strided features and OCC / PSD heatmap logits.
 
@@ -84,7 +122,8 @@ class BEVEncoder(nn.Module):
     In camera mode with ``camera_head_skip``, each heatmap head also reads the input at full resolution
     (:class:`SkipHead`): the deepest features alone, 1/8 of the grid, blur the thin slot lines and the
     obstacles' edges that the camera features hold per cell. In raster mode the input is the rasters the
-    heads are asked to clean up, so no skip.
+    heads are asked to clean up, so no skip. With ``camera_head_decoder`` (camera mode too), a U-Net decoder
+    (:class:`HeadDecoder`) refines both heads' logits from every stage's features back to full resolution.
     """
 
     def __init__(self, config: ModelConfig, in_channels: int | None = None) -> None:
@@ -96,6 +135,7 @@ class BEVEncoder(nn.Module):
         skip = config.camera_mode and config.camera_head_skip
         self.occ_skip = SkipHead(chans[0]) if skip else None
         self.psd_skip = SkipHead(chans[0]) if skip else None
+        self.head_decoder = HeadDecoder(chans) if config.camera_mode and config.camera_head_decoder else None
         self.bf16 = config.encoder_bf16
 
     def forward(self, bev: Tensor) -> dict[str, Tensor]:
@@ -109,11 +149,16 @@ class BEVEncoder(nn.Module):
         """
         h, w = bev.shape[-2:]
         with torch.autocast(device_type=bev.device.type, dtype=torch.bfloat16, enabled=self.bf16):
-            x = bev
+            x, levels = bev, [bev]
             for stage in self.stages:
                 x = stage(x)
+                levels.append(x)
             out = {"features": x, "occ_logits": self.occ_head(x, h, w), "psd_logits": self.psd_head(x, h, w)}
             if self.occ_skip is not None:
                 out["occ_logits"] = out["occ_logits"] + self.occ_skip(bev)
                 out["psd_logits"] = out["psd_logits"] + self.psd_skip(bev)
+            if self.head_decoder is not None:
+                occ, psd = self.head_decoder(levels)
+                out["occ_logits"] = out["occ_logits"] + occ
+                out["psd_logits"] = out["psd_logits"] + psd
         return {k: v.float() for k, v in out.items()}  # the decoder and the losses stay in float32

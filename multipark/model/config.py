@@ -10,7 +10,7 @@ METHODS = ("multipark", "goalstatus") + MODEL_KINDS[1:]  # ModelConfig.method: w
 INPUT_MODES = ("raster", "camera")
 CAMERA_BACKBONES = ("mbconv", "resnet", "efficientnet_b0")  # multipark/model/camera_backbone.py
 CAMERA_FIELDS = ("input_mode", "camera_rig", "camera_backbone", "camera_channels", "camera_features", "camera_merge",
-                 "camera_heights", "camera_head_skip")
+                 "camera_heights", "camera_head_skip", "camera_head_decoder")
 
 
 @dataclass
@@ -76,6 +76,7 @@ class ModelConfig:
     camera_heights: tuple[float, ...] = (0.0,)  # heights above the floor [m] the IPM samples the features at: (0.0,) is
     #   the flat-floor IPM; several give one feature set per height, merged by a 1x1 convolution (multipark/model/camera_encoder.py)
     camera_head_skip: bool = False  # the OCC / PSD heads also read the full-resolution camera features (bev_encoder.py)
+    camera_head_decoder: bool = False  # a U-Net decoder refines the OCC / PSD heads to full resolution (bev_encoder.py)
 
     def __post_init__(self) -> None:
         self.encoder_channels = tuple(int(c) for c in self.encoder_channels)
@@ -168,6 +169,8 @@ class ModelConfig:
         if not self.camera_mode:
             for name in CAMERA_FIELDS:
                 d.pop(name)
+        elif not self.camera_head_decoder:
+            d.pop("camera_head_decoder")  # a camera config without it reads (and is fingerprinted) as before
         return d
 
     @classmethod
