@@ -115,8 +115,8 @@ def main() -> None:
     labels = [c for c, _ in _configs(args.beams)]
     lines = ["# Learned planner: rollout vs beam decoding", "",
              f"`python benchmarks/bench_beam.py{' --checkpoint ' + args.checkpoint if args.checkpoint else ''} "
-             f"--n {args.n} --seed {args.seed} --beams {args.beams} "
-             f"--workers {args.workers}{' --out ' + args.out if args.out else ''}`", "",
+             f"--n {args.n} --seed {args.seed} --beams '{args.beams}' "
+             f"{'' if args.top_k == 4 else f'--top-k {args.top_k} '}--workers {args.workers}{' --out ' + args.out if args.out else ''}`", "",
              f"- Machine: {cpu_name()}, {os.cpu_count()} cores, {platform.platform()}; batch 1, one thread per "
              f"process, {args.workers} process(es) at once; {time.perf_counter() - t0:.0f} s wall.",
              f"- Checkpoint: {args.checkpoint or 'the shipped default'}; {args.top_k} first-segment branches per gear.",

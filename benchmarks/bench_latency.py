@@ -8,7 +8,7 @@ session runs).
 Rows:
 
 - MultiPark rollout, ``top_k 1``: the paper's two chains (forward-first, backward-first), argmax;
-- MultiPark rollout, ``top_k 4``: eight chains (the rollout with the planner's default branching);
+- MultiPark rollout, ``top_k 4``: eight chains (the rollout's default branching until it became 15);
 - MultiPark default: beam decoding with the default :class:`~multipark.planner.beam.BeamConfig`
   (its bound, and its wider retry for the scenes the first search leaves unsettled), safety selection;
   ``--also FILE …`` adds this row on other scene files (the complex and extreme suites: tight scenes

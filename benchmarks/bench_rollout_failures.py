@@ -3,7 +3,7 @@
 The scenes are a tuning set, apart from the fixed test suites (seed 1001) and the training seeds:
 ``--n`` generated scenes of ``--difficulty`` (mixed slot types) from ``--seed`` (default 2024). Each
 checkpoint plans every scene with ``--decoding rollout`` (``--top-k`` first-segment branches per
-gear, argmax afterwards, as ``multipark plan --decoding rollout``), and every candidate is tested as
+gear, argmax afterwards; ``multipark plan --decoding rollout`` takes 15 by default), and every candidate is tested as
 the planner's selection tests it, on the OCC raster the planner sees
 (:meth:`~multipark.planner.selection.CandidateSelector.rank`): *safe* (its footprint meets no
 occupied cell) and *reaches* (its final pose within the reach tolerances of the target). A scene
@@ -67,7 +67,7 @@ def main() -> None:
     ap.add_argument("--difficulty", default="extreme", choices=("normal", "complex", "extreme"))
     ap.add_argument("--n", type=int, default=100, help="scenes (default: 100)")
     ap.add_argument("--seed", type=int, default=2024, help="tuning-set seed (default: 2024; not 1001)")
-    ap.add_argument("--top-k", type=int, default=4, help="first-segment branches per gear (default: 4, as plan)")
+    ap.add_argument("--top-k", type=int, default=4, help="first-segment branches per gear (default: 4, the planner's earlier default)")
     ap.add_argument("--out", default="", help="also write the table here")
     args = ap.parse_args()
     if args.n < 1 or args.top_k < 1:

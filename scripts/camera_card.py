@@ -131,7 +131,8 @@ def main() -> None:
     ap.add_argument("--dlp", default="", help="also score the first N of these real scenes (e.g. ../shared/data/dlp_dev.json)")
     ap.add_argument("--workers", type=int, default=2, help="planning processes, one thread each (default: 2)")
     ap.add_argument("--camera-seed", type=int, default=0, help="seed of the rendered images' look (default: 0)")
-    ap.add_argument("--top-k", type=int, default=4, help="first-segment branches per gear (as `multipark plan`)")
+    ap.add_argument("--top-k", type=int, default=None,
+                    help="first-segment branches per gear (default: each decoding's, as `multipark plan`)")
     ap.add_argument("--radius", type=float, default=10.0, help="perception: half side of the scored box [m]")
     ap.add_argument("--timing-scenes", type=int, default=100, help="normal scenes timed at batch 1 (default: 100)")
     ap.add_argument("--eval-dir", default="", help="where the metrics JSONs go (default: RUN/eval)")
@@ -364,8 +365,9 @@ def main() -> None:
 
     if timed:
         lines += ["## Plan time", "",
-                  f"Batch 1, one thread, the first {len(timed)} normal suite scenes, {args.top_k} first-segment "
-                  f"branches per gear, beam decoding. Camera planner on a rendered observation (render excluded: "
+                  f"Batch 1, one thread, the first {len(timed)} normal suite scenes, {camera.top_k} first-segment "
+                  f"branches per gear, {camera.decoding} decoding. Camera planner on a rendered observation "
+                  f"(render excluded: "
                   f"images, network, beam, selection): {ms(timing['render_excluded'])}; the whole pipeline "
                   f"`plan(scene)` (render included): {ms(timing['render_included'])}; rendering and JPEG round trip "
                   f"alone: {ms(timing['render'])}. The raster planner's whole `plan` on the same scenes: "

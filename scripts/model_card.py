@@ -69,15 +69,20 @@ LEVELS = ("normal", "complex", "extreme")
 def score(planner: LearnedPlanner, scenes, name: str, out: Path, workers: int, reuse_after: Path | None = None) -> dict:
     """The ``evaluate`` result of ``planner`` on ``scenes`` (also written to ``out/name.json``).
 
-    ``reuse_after``: a file (the weights); ``out/name.json`` written after it for the same scenes is read back
-    instead of planning again (``--reuse-evals``: the card's text changed, not the planner)."""
+    ``reuse_after``: a file (the weights); ``out/name.json`` written after it for the same scenes by a planner
+    of the same settings is read back instead of planning again (``--reuse-evals``: the card's text changed,
+    not the planner)."""
     path = out / f"{name}.json"
+    settings = {"top_k": planner.top_k, "decoding": planner.decoding, "selection": planner.selection}
     if reuse_after is not None and path.exists() and path.stat().st_mtime > reuse_after.stat().st_mtime:
         old = json.loads(path.read_text())
-        if [r.get("scene_id") for r in old.get("scenes", [])] == [sc.id for sc in scenes]:
+        # a file without the settings was written when every decoding took 4 first-segment branches
+        made = old.get("card_planner", {**settings, "top_k": 4})
+        if [r.get("scene_id") for r in old.get("scenes", [])] == [sc.id for sc in scenes] and made == settings:
             return old
     plans = plan_scenes(planner, scenes, workers=workers, progress=False)
     result = evaluate(scenes, PlanFile(planner="multipark", plans=plans), progress=False)
+    result["card_planner"] = settings
     write_json_atomic(out / f"{name}.json", result, indent=1)
     return result
 
@@ -127,7 +132,8 @@ def main() -> None:
     ap.add_argument("--out", required=True)
     ap.add_argument("--compare", default="", help="another checkpoint to score beside the shipped one")
     ap.add_argument("--compare-label", default="compare")
-    ap.add_argument("--top-k", type=int, default=4, help="first-segment branches per gear (as `multipark plan`)")
+    ap.add_argument("--top-k", type=int, default=None,
+                    help="first-segment branches per gear (default: each decoding's, as `multipark plan`)")
     ap.add_argument("--perception-errors", default="",
                     help="also score the shipped planner on rasters with these test-time perception errors "
                          "(a noise config, e.g. perception_errors: multipark/configs/perception_errors.yaml)")
@@ -163,9 +169,11 @@ def main() -> None:
     table = {}
     per_scene = {}
     timing = {}
+    branches = {}  # tag -> first-segment branches per gear as planned
     for label, tag, ckpt, decoding, selection, perception in models:
         planner = LearnedPlanner(ckpt, top_k=args.top_k, selection=selection, decoding=decoding,
                                  perception_errors=perception)
+        branches[tag] = planner.top_k
         for name, scenes in sets.items():
             result = score(planner, scenes, f"{tag}-{name}", run / "eval", args.workers,
                            reuse_after=ckpt if args.reuse_evals else None)
@@ -257,9 +265,10 @@ def main() -> None:
             return f"median {np.median(x):.1f} ms, p95 {np.percentile(x, 95):.1f} ms"
 
         lines += ["", "## Inference", "",
-                  f"Batch 1, one thread, {len(b)} normal test scenes, {args.top_k} first-segment branches per gear. "
+                  f"Batch 1, one thread, {len(b)} normal test scenes. "
                   f"Whole `plan` (rasterise, network, path conversion, candidate selection) with beam decoding "
-                  f"{ms(b)}; with the rollout ({2 * args.top_k} candidates) {ms(r)}; the network's rollout alone "
+                  f"({branches['shipped']} first-segment branches per gear) {ms(b)}; with the rollout "
+                  f"({2 * branches['shipped-rollout']} candidates) {ms(r)}; the network's rollout alone "
                   f"{ms(n)}. Machine: {cpu_model()}, {os.cpu_count()} cores, {platform.platform()}."]
     write_bytes_atomic(args.out, ("\n".join(lines) + "\n").encode())
     print("\n".join(lines))

@@ -111,7 +111,8 @@ def effective_config(spec: BenchmarkSpec, name: str, run: RunSpec) -> TrainConfi
     if isinstance(d.get("model"), dict):
         defaults = {**ModelConfig(input_mode="camera").to_dict(), "input_mode": ModelConfig().input_mode}
         for k in CAMERA_FIELDS:
-            d["model"].setdefault(k, defaults[k])
+            if k in defaults:  # (a field that to_dict omits at its default is filled below, as the others)
+                d["model"].setdefault(k, defaults[k])
     # so are the other fields a config's mapping leaves out at their defaults (to keep old fingerprints)
     _fill_missing(d, json.loads(json.dumps(asdict(TrainConfig()))))
     try:

@@ -72,7 +72,7 @@ class DLPSpec:
 class PlannerSpec:
     """How the learned planners plan the test scenes (as ``multipark plan``)."""
 
-    top_k: int = 4  # first-segment branches per gear (2·top_k candidates per scene)
+    top_k: int = 15  # first-segment branches per gear (2·top_k candidates per scene): the rollout's default
     selection: str | None = None  # LearnedPlanner's candidate selection (null: the planner's default)
     # the candidates: "rollout" (the paper's; every method has it) or "beam" / "auto" (multipark.planner.beam)
     decoding: str = "rollout"

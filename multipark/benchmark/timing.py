@@ -5,7 +5,7 @@ whole ``plan`` (rasterise, network and everything after it) and the network alon
 (``generate`` on features built beforehand), twice:
 
 - with the spec's planner settings, each method's default: MultiPark decodes ``2 · top_k``
-  candidates (8 by default) and ranks them, OnlyReg, ParkingE2E, TransParking and TransFuser
+  candidates (30 at the spec's default top_k, 15) and ranks them, OnlyReg, ParkingE2E, TransParking and TransFuser
   one path, ParkingMLP its ``n_paths``; how many each plan held is recorded (``candidates``);
 - at one candidate for every method (:data:`ONE_CANDIDATE`): the rollout at ``top_k`` 1, the
   network's best chain kept (``selection: score``, ``max_candidates`` 1), so MultiPark decodes

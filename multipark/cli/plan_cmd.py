@@ -9,7 +9,7 @@ from multipark.io.atomic import check_writable
 from multipark.io.errors import InputError
 from multipark.planner.beam import BeamConfig, BeamError
 from multipark.planner.camera_planner import CAMERA_OCC_THRESHOLD
-from multipark.planner.learned import MAX_TOP_K
+from multipark.planner.learned import BEAM_TOP_K, MAX_TOP_K, ROLLOUT_TOP_K
 from multipark.planner.selection import SELECTIONS, SelectionConfig
 
 METHODS = ("multipark", "goalstatus", "onlyreg", "parkinge2e", "parkingmlp", "transfuser",
@@ -37,8 +37,9 @@ def add_learned_options(p) -> None:
     p.add_argument("--checkpoint", help="checkpoint or exported weights; 'default' / 'camera': the shipped raster / camera-mode checkpoint (default: default)")
     p.add_argument("--method", choices=METHODS,
                    help="planner the checkpoint must hold (default: whatever it holds, see its model config)")
-    p.add_argument("--top-k", type=int_within(1, MAX_TOP_K), default=4,
-                   help="first-segment branches per gear; 2·K candidates per scene with the rollout (default: 4)")
+    p.add_argument("--top-k", type=int_within(1, MAX_TOP_K), default=None,
+                   help="first-segment branches per gear; 2·K candidates per scene with the rollout (default: "
+                        f"{BEAM_TOP_K} with the beam, {ROLLOUT_TOP_K} with the rollout: every query of a gear)")
     p.add_argument("--selection", choices=SELECTIONS, default="safety",
                    help="how the path is chosen among the candidates: 'safety' ranks them on the OCC raster "
                         "the network saw (safe, then ending at the target, then a cell clear, then score); 'score' "
@@ -143,7 +144,7 @@ def learned_planner_from_args(args, scenes: list, scenes_file: str) -> tuple[obj
         why = planner.vehicle_problem(s)
         if why is not None:
             raise InputError(f"{why}; checkpoint {ckpt}", file=scenes_file, scene=s.id, field="vehicle")
-    settings = {"checkpoint": str(ckpt), "top_k": args.top_k, "selection": args.selection,
+    settings = {"checkpoint": str(ckpt), "top_k": planner.top_k, "selection": args.selection,
                 "decoding": planner.decoding, **({"clear_first": True} if args.clear_first else {}),
                 **({"keep_unsafe": True} if getattr(args, "keep_unsafe", False) else {}),
                 **({"runtime": "onnx"} if runtime == "onnx" else {})}

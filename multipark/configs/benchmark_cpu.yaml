@@ -35,7 +35,7 @@ dlp:
   file: ../shared/data/dlp_dev.json   # skipped with a note when absent
   scenes: null             # all 125
 planner:
-  top_k: 4                 # as `multipark plan`'s default: 8 candidates per scene
+  top_k: 15                # as `multipark plan --decoding rollout`'s default: every query of a gear, 30 candidates
   selection: null          # LearnedPlanner's candidate selection; null: its default
   decoding: rollout        # the paper's rollout, which every method has (`multipark plan` defaults to beam decoding)
 expert:

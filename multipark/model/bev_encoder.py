@@ -83,7 +83,8 @@ class HeadDecoder(nn.Module):
     logits added to the heads'.
 
     Each step: bilinear upsampling, concatenation with the skip, ``conv3x3 -> GN -> ReLU``; each block as
-    wide as its skip (the full-resolution one a quarter of the input's width), never under ``min_width``.
+    wide as its skip (the full-resolution one a quarter of the input's width, rounded up to a multiple of 8),
+    never under ``min_width``.
     The final 1x1 convolution starts at zero, so a network warm-started from one without it starts with
     its heads' logits unchanged.
     """
@@ -94,7 +95,7 @@ class HeadDecoder(nn.Module):
         blocks, c_prev = [], chans[-1]
         for n, c_skip in enumerate(reversed(chans[:-1])):
             last = n == len(chans) - 2  # the encoder's input: full resolution, the narrowest block
-            width = max(min_width, c_skip // 4 if last else c_skip)
+            width = max(min_width, -(-(c_skip // 4) // 8) * 8 if last else c_skip)  # GroupNorm: 8 groups
             blocks.append(nn.Sequential(nn.Conv2d(c_prev + c_skip, width, 3, padding=1, bias=False), _norm(width),
                                         nn.ReLU()))
             c_prev = width

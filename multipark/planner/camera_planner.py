@@ -37,7 +37,13 @@ from multipark.io.errors import InputError
 from multipark.plan import Candidate, Plan
 from multipark.planner.beam import BeamConfig, BeamDecoder, supports_beam
 from multipark.planner.camera_sensor import CameraSensor
-from multipark.planner.learned import DEFAULT_CHECKPOINT, _to_world, check_planner_options, load_runtime_model
+from multipark.planner.learned import (
+    DEFAULT_CHECKPOINT,
+    _to_world,
+    check_planner_options,
+    default_top_k,
+    load_runtime_model,
+)
 from multipark.planner.observation import CameraObservation
 from multipark.planner.selection import CandidateSelector, SelectionConfig, unsafe_refusal
 from multipark.planner.start_check import vehicle_mismatch
@@ -62,7 +68,7 @@ class CameraPlanner:
         InputError: the checkpoint is not a camera-mode network; an OCC threshold outside (0, 1].
     """
 
-    def __init__(self, checkpoint: str | Path | None = None, top_k: int = 4, device: str = "cpu",
+    def __init__(self, checkpoint: str | Path | None = None, top_k: int | None = None, device: str = "cpu",
                  selection: str = "safety", selection_config: SelectionConfig = SelectionConfig(),
                  decoding: str = "auto", beam_config: BeamConfig = BeamConfig(), occ_threshold: float = CAMERA_OCC_THRESHOLD,
                  runtime: str = "torch", max_candidates: int | None = None):
@@ -79,7 +85,7 @@ class CameraPlanner:
         self.runtime = runtime
         self.name = f"{loaded.config.method}-camera"
         self.checkpoint = path
-        self.top_k, self.device = top_k, torch.device(device)
+        self.device = torch.device(device)
         self.max_candidates = max_candidates
         self.bev = bev_config_of(loaded.config)
         self.camera_names = tuple(self.model.encoder.camera.camera_names)
@@ -88,7 +94,8 @@ class CameraPlanner:
         if decoding == "auto":
             decoding = "beam" if supports_beam(self.model) else "rollout"
         self.decoding = decoding
-        self.beam = BeamDecoder(self.model, replace(beam_config, first_branch=top_k)) if decoding == "beam" else None
+        self.top_k = default_top_k(decoding, loaded.config.pad_index) if top_k is None else top_k  # None: the default
+        self.beam = BeamDecoder(self.model, replace(beam_config, first_branch=self.top_k)) if decoding == "beam" else None
 
     # ------------------------------------------------------------------ inputs
     def inputs(self, obs: CameraObservation) -> dict[str, torch.Tensor]:
@@ -191,6 +198,7 @@ class CameraPipeline:
         self.sensor = sensor if sensor is not None else CameraSensor(planner.model_config.camera_rig)
         self.name = planner.name
         self.decoding = planner.decoding
+        self.top_k = planner.top_k
         self.vehicle = planner.vehicle
 
     def vehicle_problem(self, scene: Scene) -> str | None:

@@ -67,7 +67,7 @@ def _input_mode(path: Path) -> str:
     return checkpoint_input_mode(path)
 
 
-def learned_planner(checkpoint: str | Path | None = None, *, top_k: int = 4, selection: str = "safety",
+def learned_planner(checkpoint: str | Path | None = None, *, top_k: int | None = None, selection: str = "safety",
                     decoding: str = "auto", beam_config: BeamConfig = BeamConfig(),
                     selection_config: SelectionConfig = SelectionConfig(), perception_errors: NoiseConfig | None = None,
                     perception_seed: int = 0, camera_seed: int = 0, device: str = "cpu", runtime: str = "torch",
@@ -78,7 +78,8 @@ def learned_planner(checkpoint: str | Path | None = None, *, top_k: int = 4, sel
     ``checkpoint`` is a path or a shipped name (:func:`resolve_checkpoint`: ``default``, ``camera``).
     ``runtime`` is ``"torch"`` or ``"onnx"`` (the checkpoint's ONNX export on ONNX Runtime, exported
     on first use: :class:`LearnedPlanner`); with ``"onnx"``, ``checkpoint`` may also be an export folder.
-    ``max_candidates`` keeps at most that many candidates per scene, the selected path first (``None``: all).
+    ``top_k``: first-segment branches per gear (``None``: the decoding's default,
+    :func:`~multipark.planner.learned.default_top_k`). ``max_candidates`` keeps at most that many candidates per scene, the selected path first (``None``: all).
     ``occ_threshold`` (camera mode only) is the probability from which a cell of the network's OCC head
     counts as occupied for the beam and the selection (``None``: the camera planner's default,
     :data:`~multipark.planner.camera_planner.CAMERA_OCC_THRESHOLD`).

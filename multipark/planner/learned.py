@@ -29,12 +29,24 @@ DEFAULT_CHECKPOINT = Path(__file__).resolve().parent.parent / "assets" / "multip
 DECODINGS = ("auto", "beam", "rollout")
 RUNTIMES = ("torch", "onnx")  # what runs the network: torch, or its ONNX export on ONNX Runtime
 MAX_TOP_K = 64  # first-segment branches per gear: more than any model has queries
+# The default first-segment branches per gear, by decoding. The beam's 4 were chosen with its sizes
+# (docs/benchmarks/beam.md). The rollout takes every non-padding query of the default model (3 x 5 per gear,
+# the paper's "parallel decoding multimodalities"): chosen on the tuning sets of seeds 2024 and 3030 against
+# 4 and 8 (docs/benchmarks/rollout_top_k.md), where it parks more complex and extreme scenes.
+BEAM_TOP_K = 4
+ROLLOUT_TOP_K = 15
 
 
-def check_planner_options(top_k: int, selection: str, decoding: str, max_candidates: int | None = None) -> None:
+def default_top_k(decoding: str, queries: int) -> int:
+    """The planner's first-segment branches per gear for a resolved ``decoding`` (``"beam"`` or ``"rollout"``),
+    at most a gear's ``queries`` (its non-padding queries: ``ModelConfig.pad_index``)."""
+    return max(1, min(BEAM_TOP_K if decoding == "beam" else ROLLOUT_TOP_K, queries))
+
+
+def check_planner_options(top_k: int | None, selection: str, decoding: str, max_candidates: int | None = None) -> None:
     """Raises ValueError for a learned planner's options out of range (shared by both input modes)."""
-    if top_k > MAX_TOP_K:
-        raise ValueError(f"top_k must be at most {MAX_TOP_K} (the queries of a gear), got {top_k}")
+    if top_k is not None and not 1 <= top_k <= MAX_TOP_K:
+        raise ValueError(f"top_k must be within 1..{MAX_TOP_K} (the queries of a gear), got {top_k}")
     if max_candidates is not None and max_candidates < 1:
         raise ValueError(f"max_candidates must be at least 1 (or None: all), got {max_candidates}")
     if selection not in SELECTIONS:
@@ -100,7 +112,8 @@ class LearnedPlanner:
     Args:
         checkpoint: a training checkpoint or an exported weights file; ``None`` = the shipped default.
         top_k: first-segment branches per gear (``2·top_k`` candidates per scene); with beam
-            decoding, the beam's ``first_branch``.
+            decoding, the beam's ``first_branch``. ``None``: the decoding's default
+            (:func:`default_top_k`: 4 for the beam, 15 for the rollout, at most the model's queries per gear).
         device: torch device.
         selection: ``"safety"`` or ``"score"``.
         selection_config: thresholds of the safety ranking.
@@ -123,7 +136,7 @@ class LearnedPlanner:
     plan from images through :class:`~multipark.planner.camera_planner.CameraPlanner` instead.
     """
 
-    def __init__(self, checkpoint: str | Path | None = None, top_k: int = 4, device: str = "cpu",
+    def __init__(self, checkpoint: str | Path | None = None, top_k: int | None = None, device: str = "cpu",
                  selection: str = "safety", selection_config: SelectionConfig = SelectionConfig(),
                  decoding: str = "auto", beam_config: BeamConfig = BeamConfig(),
                  perception_errors: NoiseConfig | None = None, perception_seed: int = 0, runtime: str = "torch",
@@ -140,7 +153,6 @@ class LearnedPlanner:
         self.vehicle = loaded.vehicle  # the car the network was trained for; other cars are refused
         self.name = loaded.config.method
         self.checkpoint = path
-        self.top_k = top_k
         self.max_candidates = max_candidates
         # the occupancy the selection and the beam test (class docstring): the input raster, or the OCC head
         self.occ_source = "input" if loaded.config.use_occ else "head"
@@ -151,7 +163,8 @@ class LearnedPlanner:
         if decoding == "auto":
             decoding = "beam" if supports_beam(self.model) else "rollout"
         self.decoding = decoding  # as used: "beam" or "rollout"
-        self.beam = BeamDecoder(self.model, replace(beam_config, first_branch=top_k)) if decoding == "beam" else None
+        self.top_k = default_top_k(decoding, loaded.config.pad_index) if top_k is None else top_k
+        self.beam = BeamDecoder(self.model, replace(beam_config, first_branch=self.top_k)) if decoding == "beam" else None
         self.perception_errors = perception_errors if perception_errors is not None and perception_errors.enabled else None
         self.perception_seed = perception_seed
 
