@@ -3,8 +3,8 @@
 The scenes are a tuning set, apart from the fixed test suites (seed 1001) and the training seeds:
 ``--n`` generated scenes of ``--difficulty`` (mixed slot types) from ``--seed`` (default 2024). Each
 checkpoint plans every scene with ``--decoding rollout`` (``--top-k`` first-segment branches per
-gear, argmax afterwards; ``multipark plan --decoding rollout`` takes 15 by default), and every candidate is tested as
-the planner's selection tests it, on the OCC raster the planner sees
+gear, argmax afterwards; ``multipark plan --decoding rollout`` takes 15 by default), and every
+candidate is tested as the planner's selection tests it, on the OCC raster the planner sees
 (:meth:`~multipark.planner.selection.CandidateSelector.rank`): *safe* (its footprint meets no
 occupied cell) and *reaches* (its final pose within the reach tolerances of the target). A scene
 falls in one class, by its candidates:

@@ -367,8 +367,7 @@ def main() -> None:
         lines += ["## Plan time", "",
                   f"Batch 1, one thread, the first {len(timed)} normal suite scenes, {camera.top_k} first-segment "
                   f"branches per gear, {camera.decoding} decoding. Camera planner on a rendered observation "
-                  f"(render excluded: "
-                  f"images, network, beam, selection): {ms(timing['render_excluded'])}; the whole pipeline "
+                  f"(render excluded: images, network, beam, selection): {ms(timing['render_excluded'])}; the whole pipeline "
                   f"`plan(scene)` (render included): {ms(timing['render_included'])}; rendering and JPEG round trip "
                   f"alone: {ms(timing['render'])}. The raster planner's whole `plan` on the same scenes: "
                   f"{ms(timing['raster'])}.", "",

@@ -50,17 +50,10 @@ def adoption_problem(run, source: str | Path) -> str | None:
 
 def adopted_source(run_dir: str | Path) -> str | None:
     """The folder a benchmark run folder was taken from, or ``None`` (trained itself, or an unreadable record)."""
-    from multipark.io.atomic import read_json
-    from multipark.io.errors import InputError
+    from multipark.io.atomic import read_json_record
 
-    path = Path(run_dir) / ADOPTED_FILE
-    if not path.exists():
-        return None
-    try:
-        record = read_json(path)
-    except InputError:
-        return None
-    return str(record["source"]) if isinstance(record, dict) and record.get("source") else None
+    record = read_json_record(Path(run_dir) / ADOPTED_FILE)
+    return str(record["source"]) if record and record.get("source") else None
 
 
 def _copy_atomic(src: Path, dst: Path) -> None:

@@ -29,11 +29,11 @@ from tqdm import tqdm
 
 from multipark.benchmark.eval_sets import EvalSet
 from multipark.benchmark.layout import Layout, is_newer
-from multipark.benchmark.runner import _ids, _read, plan_settings
+from multipark.benchmark.runner import _ids, plan_settings
 from multipark.benchmark.runs import Run
 from multipark.benchmark.spec import EXPERT, BenchmarkSpec
 from multipark.dataset.splits import SUITE_DIFFICULTIES
-from multipark.io.atomic import read_json, write_bytes_atomic, write_json_atomic
+from multipark.io.atomic import read_json, read_json_record, write_bytes_atomic, write_json_atomic
 from multipark.io.drive_io import Drive, drive_from_dict, drive_to_dict, write_drives
 from multipark.io.errors import InputError
 from multipark.planner.base import Planner
@@ -77,7 +77,7 @@ def drives_fresh(layout: Layout, spec: BenchmarkSpec, run: str, es: EvalSet) -> 
     path, sources = layout.drives(run, es.name), _sources(layout, run, es)
     if not all(p.exists() for p in sources) or not is_newer(path, *sources):
         return False
-    obj = _read(path)
+    obj = read_json_record(path)
     return (obj is not None and _ids(obj.get("drives")) == [s.id for s in driven_scenes(spec, es)]
             and (obj.get("benchmark") or {}).get("settings") == drive_settings(spec, run))
 
@@ -87,7 +87,7 @@ def drive_metrics_fresh(layout: Layout, spec: BenchmarkSpec, run: str, es: EvalS
     path = layout.drive_metrics(run, es.name)
     if not (drives_fresh(layout, spec, run, es) and is_newer(path, layout.drives(run, es.name))):
         return False
-    obj = _read(path)
+    obj = read_json_record(path)
     return obj is not None and _ids(obj.get("scenes")) == [s.id for s in driven_scenes(spec, es)]
 
 

@@ -30,7 +30,7 @@ from multipark.benchmark.eval_sets import EvalSet
 from multipark.benchmark.layout import Layout, is_newer
 from multipark.benchmark.runs import Run, check_run_folder, run_folder_record
 from multipark.benchmark.spec import EXPERT, BenchmarkSpec
-from multipark.io.atomic import check_folder_writable, read_json, write_json_atomic
+from multipark.io.atomic import check_folder_writable, read_json_record, write_json_atomic
 from multipark.io.errors import InputError
 from multipark.planner.run import plan_scenes
 
@@ -53,14 +53,6 @@ def plan_settings(spec: BenchmarkSpec, run: str) -> dict:
     return settings
 
 
-def _read(path: Path) -> dict | None:
-    try:
-        obj = read_json(path)
-    except InputError:
-        return None
-    return obj if isinstance(obj, dict) else None
-
-
 def _ids(rows) -> list | None:
     try:
         return [r["scene_id"] for r in rows]
@@ -75,7 +67,7 @@ def plans_fresh(layout: Layout, spec: BenchmarkSpec, run: str, es: EvalSet) -> b
     sources = [es.file] + ([] if run == EXPERT else [layout.checkpoint(run)])
     if not all(p.exists() for p in sources) or not is_newer(path, *sources):
         return False
-    obj = _read(path)
+    obj = read_json_record(path)
     return (obj is not None and _ids(obj.get("plans")) == [s.id for s in es.scenes]
             and (obj.get("benchmark") or {}).get("settings") == plan_settings(spec, run))
 
@@ -85,7 +77,7 @@ def metrics_fresh(layout: Layout, spec: BenchmarkSpec, run: str, es: EvalSet) ->
     path = layout.metrics(run, es.name)
     if not (plans_fresh(layout, spec, run, es) and is_newer(path, layout.plans(run, es.name))):
         return False
-    obj = _read(path)
+    obj = read_json_record(path)
     return obj is not None and _ids(obj.get("scenes")) == [s.id for s in es.scenes]
 
 

@@ -26,8 +26,7 @@ from tqdm import tqdm
 from multipark.benchmark.layout import is_newer
 from multipark.benchmark.runner import make_planner, plan_settings
 from multipark.benchmark.spec import BenchmarkSpec
-from multipark.io.atomic import read_json, write_json_atomic
-from multipark.io.errors import InputError
+from multipark.io.atomic import read_json_record, write_json_atomic
 from multipark.scenes.model import Scene
 
 ONE_CANDIDATE = {"top_k": 1, "selection": "score", "decoding": "rollout", "max_candidates": 1}  # equal counts
@@ -67,11 +66,8 @@ def timing_fresh(path: Path, spec: BenchmarkSpec, checkpoints: dict[str, Path], 
     """The stored measurements cover these models, scenes and settings and are newer than every checkpoint."""
     if not is_newer(path, *checkpoints.values()):
         return False
-    try:
-        old = read_json(path)
-    except InputError:
-        return False
-    return (isinstance(old, dict) and sorted(old.get("results", {})) == sorted(checkpoints)
+    old = read_json_record(path)
+    return (old is not None and sorted(old.get("results", {})) == sorted(checkpoints)
             and old.get("scenes") == [s.id for s in scenes] and old.get("settings") == _settings(spec))
 
 

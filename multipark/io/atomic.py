@@ -112,3 +112,13 @@ def read_json(path: str | os.PathLike):
         raise InputError(f"malformed JSON at line {e.lineno} column {e.colno}: {e.msg}", file=str(path)) from None
     except (ValueError, RecursionError) as e:
         raise InputError(f"malformed JSON: {e}", file=str(path)) from None
+
+
+def read_json_record(path: str | os.PathLike) -> dict | None:
+    """A JSON file's mapping, or ``None`` when the file is missing, unreadable, malformed or not a mapping
+    (a record a job wrote for itself, which it may redo)."""
+    try:
+        obj = read_json(path)
+    except InputError:
+        return None
+    return obj if isinstance(obj, dict) else None

@@ -23,7 +23,6 @@ Differences from the raster planner (:class:`~multipark.planner.learned.LearnedP
 from __future__ import annotations
 
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -35,13 +34,13 @@ from multipark.data.features import bev_config_of
 from multipark.geometry.se2 import relative
 from multipark.io.errors import InputError
 from multipark.plan import Candidate, Plan
-from multipark.planner.beam import BeamConfig, BeamDecoder, supports_beam
+from multipark.planner.beam import BeamConfig
 from multipark.planner.camera_sensor import CameraSensor
 from multipark.planner.learned import (
     DEFAULT_CHECKPOINT,
     _to_world,
     check_planner_options,
-    default_top_k,
+    decoder_setup,
     load_runtime_model,
 )
 from multipark.planner.observation import CameraObservation
@@ -91,11 +90,8 @@ class CameraPlanner:
         self.camera_names = tuple(self.model.encoder.camera.camera_names)
         self.selection, self.selection_config = selection, selection_config
         self.occ_threshold = occ_threshold
-        if decoding == "auto":
-            decoding = "beam" if supports_beam(self.model) else "rollout"
-        self.decoding = decoding
-        self.top_k = default_top_k(decoding, loaded.config.pad_index) if top_k is None else top_k  # None: the default
-        self.beam = BeamDecoder(self.model, replace(beam_config, first_branch=self.top_k)) if decoding == "beam" else None
+        self.decoding, self.top_k, self.beam = decoder_setup(self.model, loaded.config.pad_index, decoding, top_k,
+                                                             beam_config)
 
     # ------------------------------------------------------------------ inputs
     def inputs(self, obs: CameraObservation) -> dict[str, torch.Tensor]:

@@ -79,7 +79,8 @@ def learned_planner(checkpoint: str | Path | None = None, *, top_k: int | None =
     ``runtime`` is ``"torch"`` or ``"onnx"`` (the checkpoint's ONNX export on ONNX Runtime, exported
     on first use: :class:`LearnedPlanner`); with ``"onnx"``, ``checkpoint`` may also be an export folder.
     ``top_k``: first-segment branches per gear (``None``: the decoding's default,
-    :func:`~multipark.planner.learned.default_top_k`). ``max_candidates`` keeps at most that many candidates per scene, the selected path first (``None``: all).
+    :func:`~multipark.planner.learned.default_top_k`). ``max_candidates`` keeps at most that many candidates
+    per scene, the selected path first (``None``: all).
     ``occ_threshold`` (camera mode only) is the probability from which a cell of the network's OCC head
     counts as occupied for the beam and the selection (``None``: the camera planner's default,
     :data:`~multipark.planner.camera_planner.CAMERA_OCC_THRESHOLD`).

@@ -43,6 +43,18 @@ def default_top_k(decoding: str, queries: int) -> int:
     return max(1, min(BEAM_TOP_K if decoding == "beam" else ROLLOUT_TOP_K, queries))
 
 
+def decoder_setup(model: torch.nn.Module, queries: int, decoding: str, top_k: int | None,
+                  beam_config: BeamConfig) -> tuple[str, int, BeamDecoder | None]:
+    """``(decoding, top_k, beam)`` as a planner uses them: ``"auto"`` resolved (beam where ``model`` supports
+    it, else the rollout), ``top_k`` ``None`` resolved to the decoding's default within a gear's ``queries``,
+    and the beam decoder (``None`` for the rollout) with that ``top_k`` as its ``first_branch``."""
+    if decoding == "auto":
+        decoding = "beam" if supports_beam(model) else "rollout"
+    top_k = default_top_k(decoding, queries) if top_k is None else top_k
+    beam = BeamDecoder(model, replace(beam_config, first_branch=top_k)) if decoding == "beam" else None
+    return decoding, top_k, beam
+
+
 def check_planner_options(top_k: int | None, selection: str, decoding: str, max_candidates: int | None = None) -> None:
     """Raises ValueError for a learned planner's options out of range (shared by both input modes)."""
     if top_k is not None and not 1 <= top_k <= MAX_TOP_K:
@@ -160,11 +172,9 @@ class LearnedPlanner:
         self.bev = bev_config_of(loaded.config)
         self.selection = selection
         self.selection_config = selection_config
-        if decoding == "auto":
-            decoding = "beam" if supports_beam(self.model) else "rollout"
-        self.decoding = decoding  # as used: "beam" or "rollout"
-        self.top_k = default_top_k(decoding, loaded.config.pad_index) if top_k is None else top_k
-        self.beam = BeamDecoder(self.model, replace(beam_config, first_branch=self.top_k)) if decoding == "beam" else None
+        # as used: "beam" or "rollout", the branches per gear, the beam decoder or None
+        self.decoding, self.top_k, self.beam = decoder_setup(self.model, loaded.config.pad_index, decoding, top_k,
+                                                             beam_config)
         self.perception_errors = perception_errors if perception_errors is not None and perception_errors.enabled else None
         self.perception_seed = perception_seed
 

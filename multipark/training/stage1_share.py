@@ -139,16 +139,9 @@ def _relabel_last_lr(path: Path, step: int, lr: float) -> None:
 def stage1_source(run_dir: str | Path) -> dict | None:
     """The record of the run a run folder took its stage 1 from (``run``, ``folder``, ``step``), or ``None``
     when its stage 1 is its own (or the record is unreadable)."""
-    from multipark.io.atomic import read_json
+    from multipark.io.atomic import read_json_record
 
-    path = Path(run_dir) / SOURCE_FILE
-    if not path.exists():
-        return None
-    try:
-        record = read_json(path)
-    except InputError:
-        return None
-    return record if isinstance(record, dict) else None
+    return read_json_record(Path(run_dir) / SOURCE_FILE)
 
 
 def shared_stage1_step(run_dir: str | Path) -> int:
