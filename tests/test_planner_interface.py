@@ -74,16 +74,17 @@ def test_another_vehicle_is_refused(learned, capsys, tmp_path):
     assert "vehicle" in line and "test-000" in line and not (tmp_path / "p.json").exists()
 
 
-def test_each_decoding_has_its_own_first_segment_branching(learned):
+def test_each_decoding_defaults_to_every_query_of_a_gear(learned):
     from multipark.planner.learned import BEAM_TOP_K, ROLLOUT_TOP_K, default_top_k
 
     assert learned.top_k == ROLLOUT_TOP_K == 15  # every query of a gear of the shipped model
     beam = LearnedPlanner(decoding="beam")
-    assert beam.top_k == BEAM_TOP_K == beam.beam.config.first_branch == 4
+    assert beam.top_k == BEAM_TOP_K == beam.beam.config.first_branch == 15
+    assert LearnedPlanner(decoding="beam", top_k=4).beam.config.first_branch == 4
     assert LearnedPlanner(decoding="rollout", top_k=2).top_k == 2
     plan = learned.plan(simple_scene())
     assert plan.ok and len(plan.candidates) <= 2 * ROLLOUT_TOP_K
     with pytest.raises(ValueError, match="top_k"):
         LearnedPlanner(decoding="rollout", top_k=0)
     assert default_top_k("rollout", 1) == 1 and default_top_k("rollout", 8) == 8  # never more than the queries
-    assert default_top_k("beam", 15) == 4 and default_top_k("beam", 2) == 2
+    assert default_top_k("beam", 15) == 15 and default_top_k("beam", 2) == 2

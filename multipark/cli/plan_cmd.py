@@ -39,7 +39,8 @@ def add_learned_options(p) -> None:
                    help="planner the checkpoint must hold (default: whatever it holds, see its model config)")
     p.add_argument("--top-k", type=int_within(1, MAX_TOP_K), default=None,
                    help="first-segment branches per gear; 2·K candidates per scene with the rollout (default: "
-                        f"{BEAM_TOP_K} with the beam, {ROLLOUT_TOP_K} with the rollout: every query of a gear)")
+                        f"{BEAM_TOP_K} with the beam, {ROLLOUT_TOP_K} with the rollout: every query of a gear of "
+                        "the shipped model, at most a model's queries)")
     p.add_argument("--selection", choices=SELECTIONS, default="safety",
                    help="how the path is chosen among the candidates: 'safety' ranks them on the OCC raster "
                         "the network saw (safe, then ending at the target, then a cell clear, then score); 'score' "

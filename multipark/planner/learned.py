@@ -29,11 +29,11 @@ DEFAULT_CHECKPOINT = Path(__file__).resolve().parent.parent / "assets" / "multip
 DECODINGS = ("auto", "beam", "rollout")
 RUNTIMES = ("torch", "onnx")  # what runs the network: torch, or its ONNX export on ONNX Runtime
 MAX_TOP_K = 64  # first-segment branches per gear: more than any model has queries
-# The default first-segment branches per gear, by decoding. The beam's 4 were chosen with its sizes
-# (docs/benchmarks/beam.md). The rollout takes every non-padding query of the default model (3 x 5 per gear,
-# the paper's "parallel decoding multimodalities"): chosen on the tuning sets of seeds 2024 and 3030 against
-# 4 and 8 (docs/benchmarks/rollout_top_k.md), where it parks more complex and extreme scenes.
-BEAM_TOP_K = 4
+# The default first-segment branches per gear, by decoding. Both take every non-padding query of the default
+# model (3 x 5 per gear, the paper's "parallel decoding multimodalities"), each chosen on the tuning sets of
+# seeds 2024 and 3030 against 4 and 8: the rollout parks more complex and extreme scenes
+# (docs/benchmarks/rollout_top_k.md), the beam more extreme parallel slots (docs/benchmarks/beam_top_k.md).
+BEAM_TOP_K = 15
 ROLLOUT_TOP_K = 15
 
 
@@ -125,7 +125,7 @@ class LearnedPlanner:
         checkpoint: a training checkpoint or an exported weights file; ``None`` = the shipped default.
         top_k: first-segment branches per gear (``2·top_k`` candidates per scene); with beam
             decoding, the beam's ``first_branch``. ``None``: the decoding's default
-            (:func:`default_top_k`: 4 for the beam, 15 for the rollout, at most the model's queries per gear).
+            (:func:`default_top_k`: 15 for either decoding, at most the model's queries per gear).
         device: torch device.
         selection: ``"safety"`` or ``"score"``.
         selection_config: thresholds of the safety ranking.
