@@ -1,5 +1,5 @@
 """``results.md``: the command, the machine, the data, the seeds, the budget, the tables, the closed loop (when
-the spec drives runs) and the figure."""
+the spec drives runs), the hand-written discussion against the paper (when the spec names one) and the figure."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ from pathlib import Path
 import torch
 
 from multipark.benchmark.adopt import adopted_source
+from multipark.benchmark.discussion import discussion_section
 from multipark.benchmark.eval_sets import EvalSet
 from multipark.benchmark.layout import Layout
 from multipark.benchmark.runs import Run
@@ -213,6 +214,7 @@ def render(*, command: str, spec: BenchmarkSpec, runs: list[Run], layout: Layout
         else:
             lines += [f"### Table {t.id}: {t.title}", "", f"Pending; missing: {', '.join(t.missing)}.", ""]
     lines += closed_loop or []
+    lines += discussion_section(spec.discussion, tables)
     lines += ["## Figure", ""]
     shown = [es.scenes[spec.figure.index].id for es in sets.values() if spec.figure.index < len(es.scenes)]
     if figure:

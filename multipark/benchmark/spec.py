@@ -199,11 +199,14 @@ class BenchmarkSpec:
     runs: dict[str, RunSpec]
     tables: dict[str, TableSpec]
     closed_loop: ClosedLoopSpec = field(default_factory=ClosedLoopSpec)
+    # a hand-written Markdown file on where and why the tables differ from the paper's, included in results.md
+    # (relative to the working directory; multipark/benchmark/discussion.py); None: no such section
+    discussion: str | None = None
 
 
 _SECTIONS = {"budget": Budget, "suites": SuiteSpec, "dlp": DLPSpec, "planner": PlannerSpec, "expert": ExpertSpec,
              "timing": TimingSpec, "figure": FigureSpec}
-_TOP = set(_SECTIONS) | {"seed", "common", "runs", "tables", "closed_loop"}
+_TOP = set(_SECTIONS) | {"seed", "common", "runs", "tables", "closed_loop", "discussion"}
 
 
 def _build(cls, values, where: str):
@@ -344,7 +347,10 @@ def load_spec(path: str | Path) -> BenchmarkSpec:
         runs = _runs(data.get("runs"))
         tables = _tables(data.get("tables"), runs)
         closed_loop = _closed_loop(data.get("closed_loop") or {}, runs, tables)
+        discussion = data.get("discussion")
+        if discussion is not None and (not isinstance(discussion, str) or not discussion.strip()):
+            raise InputError(f"expected the path of a Markdown file, got {discussion!r}", field="discussion")
     except InputError as e:
         raise e.located(file=str(path)) from None
     return BenchmarkSpec(path=str(path), seed=seed, common=common, runs=runs, tables=tables, closed_loop=closed_loop,
-                         **sections)
+                         discussion=discussion, **sections)
