@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -191,3 +192,16 @@ def test_the_pipeline_pickles_for_worker_processes(camera_ckpt):
     before = pipeline.plan(scene)
     after = pickle.loads(pickle.dumps(pipeline)).plan(scene)
     assert after.ok == before.ok and np.array_equal(after.path.segments[0].poses, before.path.segments[0].poses)
+
+
+def test_the_cards_score_a_camera_pipeline_and_record_its_settings(camera_ckpt, tmp_path):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("model_card", Path(__file__).parents[1] / "scripts" / "model_card.py")
+    card = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(card)
+    pipeline = learned_planner(camera_ckpt, top_k=2)
+    assert pipeline.selection == pipeline.planner.selection == "safety"
+    result = card.score(pipeline, [simple_scene()], "camera-one", tmp_path, workers=1)
+    assert result["card_planner"] == {"top_k": 2, "decoding": pipeline.decoding, "selection": "safety"}
+    assert (tmp_path / "camera-one.json").exists() and len(result["scenes"]) == 1

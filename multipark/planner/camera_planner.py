@@ -195,6 +195,7 @@ class CameraPipeline:
         self.name = planner.name
         self.decoding = planner.decoding
         self.top_k = planner.top_k
+        self.selection = planner.selection
         self.vehicle = planner.vehicle
 
     def vehicle_problem(self, scene: Scene) -> str | None:
