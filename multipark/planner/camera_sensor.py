@@ -45,11 +45,15 @@ class CameraSensor:
         """The generator of one scene's look."""
         return np.random.default_rng([self.seed, zlib.crc32(scene_id.encode())])
 
-    def observe(self, scene: Scene) -> CameraObservation:
-        """The observation of ``scene`` from its start."""
+    def renderer(self) -> Renderer:
+        """The rig's renderer (built on first use)."""
         if self._renderer is None:
             self._renderer = Renderer(self.rig)
-        images = self._renderer.render(scene, self.rng(scene.id))
+        return self._renderer
+
+    def observe(self, scene: Scene) -> CameraObservation:
+        """The observation of ``scene`` from its start."""
+        images = self.renderer().render(scene, self.rng(scene.id))
         if self.quality is not None:
             images = {k: jpeg_round_trip(v, self.quality) for k, v in images.items()}
         stack = np.stack([images[n].transpose(2, 0, 1) for n in self.rig.names])
