@@ -25,6 +25,7 @@ import time  # noqa: E402
 from functools import partial  # noqa: E402
 
 import numpy as np  # noqa: E402
+from branching import branches_text  # noqa: E402  (benchmarks/branching.py, beside this script)
 from machine import cpu_name  # noqa: E402  (benchmarks/machine.py, beside this script)
 
 from multipark.planner.beam import BeamConfig  # noqa: E402
@@ -89,6 +90,7 @@ def _run(difficulty: str, checkpoint: str | None, n: int, seed: int, beams: str,
 
 
 def main() -> None:
+    from multipark.planner.learned import BEAM_TOP_K, ROLLOUT_TOP_K  # after the thread settings above
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--checkpoint", default=None, help="weights (default: the shipped checkpoint)")
     ap.add_argument("--n", type=int, default=60, help="scenes per difficulty")
@@ -98,7 +100,9 @@ def main() -> None:
                          "default of BeamConfig; the + part: the retry's sizes, none without it; a :reach suffix retries "
                          "only scenes without a safe path to the target, clear or not; :clear takes the retry's path "
                          "only when it is clear; a trailing @cf ranks and prunes clear first, as plan --clear-first)")
-    ap.add_argument("--top-k", type=int, default=4, help="first-segment branches per gear")
+    ap.add_argument("--top-k", type=int, default=None,
+                    help="first-segment branches per gear (default: each decoding's, as `multipark plan`: "
+                         f"{BEAM_TOP_K} for the beam, {ROLLOUT_TOP_K} for the rollout, within a model's queries)")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--out", default="")
     args = ap.parse_args()
@@ -116,10 +120,10 @@ def main() -> None:
     lines = ["# Learned planner: rollout vs beam decoding", "",
              f"`python benchmarks/bench_beam.py{' --checkpoint ' + args.checkpoint if args.checkpoint else ''} "
              f"--n {args.n} --seed {args.seed} --beams '{args.beams}' "
-             f"{'' if args.top_k == 4 else f'--top-k {args.top_k} '}--workers {args.workers}{' --out ' + args.out if args.out else ''}`", "",
+             f"{'' if args.top_k is None else f'--top-k {args.top_k} '}--workers {args.workers}{' --out ' + args.out if args.out else ''}`", "",
              f"- Machine: {cpu_name()}, {os.cpu_count()} cores, {platform.platform()}; batch 1, one thread per "
              f"process, {args.workers} process(es) at once; {time.perf_counter() - t0:.0f} s wall.",
-             f"- Checkpoint: {args.checkpoint or 'the shipped default'}; {args.top_k} first-segment branches per gear.",
+             f"- Checkpoint: {args.checkpoint or 'the shipped default'}; {branches_text(args.top_k, BEAM_TOP_K, ROLLOUT_TOP_K)}.",
              f"- Scenes: {args.n} per difficulty, generated with seed {args.seed}, mixed slot types "
              "(a tuning set: not the fixed test suites).",
              "- Cells: success rate / collision rate / median ms / p95 ms of the whole `plan` per scene.", "",

@@ -15,8 +15,9 @@ occupied cells of the truth fall into three groups:
   another, or out of every camera's view: no image holds it.
 
 Printed per difficulty: each group's share of the occupied cells, the head's recall on each (cells at
-p >= ``--threshold``), its precision and where its false cells lie (next to the truth: within one or
-two cells of an occupied one, or farther), its IoU, and the IoU an ideal head would reach that predicts
+p >= ``--threshold``), its precision, where its false cells lie (within one or two cells of an occupied
+one, 8-neighbourhoods, or farther) and where its missed cells lie (within one or two cells of a predicted
+one, or farther), its IoU, and the IoU an ideal head would reach that predicts
 the occupied cells of the seen objects exactly and nothing else (the ceiling of what the images hold,
 given perfect shape completion). Markdown with the machine and data (``--out`` also writes it).
 
@@ -37,6 +38,7 @@ from machine import cpu_name  # benchmarks/machine.py, beside this script
 from scipy.ndimage import binary_dilation
 
 from multipark.bev.grid import Grid
+from multipark.bev.raster import cover_polygons, fill_polygons
 from multipark.camera.perception import perception_rasters, radius_mask
 from multipark.camera.visibility import GROUPS, cell_groups, obstacle_hits
 from multipark.io.atomic import write_bytes_atomic
@@ -44,6 +46,7 @@ from multipark.io.errors import InputError
 from multipark.io.scene_io import read_scenes
 from multipark.planner.factory import CAMERA_CHECKPOINT, learned_planner, resolve_checkpoint
 from multipark.scenes.generator import generate_scenes
+from multipark.scenes.model import OBSTACLE_KINDS
 
 DIFFICULTIES = ("normal", "complex", "extreme")
 
@@ -73,25 +76,37 @@ def main() -> None:
     t0 = time.perf_counter()
     planner, sensor = pipeline.planner, pipeline.sensor
     preds, truths = perception_rasters(planner, sensor, scenes)
-    grid = Grid.ego(planner.bev, (0.0, 0.0, 0.0))
     mask = radius_mask(planner.bev, args.radius)
+    ring1, ring2 = np.ones((3, 3), dtype=bool), np.ones((5, 5), dtype=bool)  # 1 and 2 cells around
     acc: dict[str, dict[str, int]] = {}
+    kinds: dict[str, list[int]] = {}  # obstacle kind -> [occupied cells, of them predicted]
     for scene, pred, truth in zip(scenes, preds, truths):
         xy, owner = obstacle_hits(sensor, scene, args.snap)
-        g = cell_groups(scene, truth["occ"], xy, owner, grid, mask, args.min_hits)
-        p = (pred["occ"] >= args.threshold) & mask
-        o = (truth["occ"] >= 0.5) & mask
+        g = cell_groups(scene, truth["occ"], xy, owner, planner.bev, mask, args.min_hits)
+        p_all, o_all = pred["occ"] >= args.threshold, truth["occ"] >= 0.5  # the neighbourhoods reach past the mask
+        p, o = p_all & mask, o_all & mask
+        fp, fn = p & ~o, o & ~p
+        o1, o2 = binary_dilation(o_all, structure=ring1), binary_dilation(o_all, structure=ring2)
+        p1, p2 = binary_dilation(p_all, structure=ring1), binary_dilation(p_all, structure=ring2)
+        grid = Grid.ego(planner.bev, scene.start)
+        fill = cover_polygons if planner.bev.occ_fill == "cover" else fill_polygons
+        for kind in OBSTACLE_KINDS:  # recall by obstacle kind
+            polys = [np.asarray(ob.polygon, dtype=float) for ob in scene.obstacles if ob.kind == kind]
+            if polys:
+                cells = fill(grid, polys) & o
+                kinds.setdefault(kind, [0, 0])
+                kinds[kind][0] += int(cells.sum())
+                kinds[kind][1] += int((cells & p).sum())
         for key in (scene.difficulty, "all"):
-            a = acc.setdefault(key, {k: 0 for k in ("occ", "pred", "tp", "fp1", "fp2",
+            a = acc.setdefault(key, {k: 0 for k in ("occ", "pred", "tp", "fp1", "fp2", "fn1", "fn2",
                                                      *GROUPS, *(f"{x}_tp" for x in GROUPS))})
             a["occ"] += int(o.sum())
             a["pred"] += int(p.sum())
             a["tp"] += int((p & o).sum())
-            fp = p & ~o
-            near1 = binary_dilation(o, structure=np.ones((3, 3), dtype=bool))
-            near2 = binary_dilation(o, structure=np.ones((5, 5), dtype=bool))
-            a["fp1"] += int((fp & near1).sum())
-            a["fp2"] += int((fp & near2 & ~near1).sum())
+            a["fp1"] += int((fp & o1).sum())
+            a["fp2"] += int((fp & o2 & ~o1).sum())
+            a["fn1"] += int((fn & p1).sum())
+            a["fn2"] += int((fn & p2 & ~p1).sum())
             for x in GROUPS:
                 a[x] += int(g[x].sum())
                 a[f"{x}_tp"] += int((g[x] & p).sum())
@@ -110,9 +125,9 @@ def main() -> None:
              f"({len(sensor.renderer().directions)} rays a scene).", "",
              "| set | occupied cells | seen directly | hidden part of a seen object | unseen | "
              "recall: seen / hidden / unseen | precision | false cells: 1 / 2 / farther from the truth | "
-             "OCC IoU | ideal IoU (seen objects exact) |",
-             "|---|---:|---:|---:|---:|---|---:|---|---:|---:|"]
-    for key in (*DIFFICULTIES, "all"):
+             "missed cells: 1 / 2 / farther from a predicted one | OCC IoU | ideal IoU (seen objects exact) |",
+             "|---|---:|---:|---:|---:|---|---:|---|---|---:|---:|"]
+    for key in [*(k for k in acc if k != "all"), "all"]:
         if key not in acc:
             continue
         a = acc[key]
@@ -123,7 +138,13 @@ def main() -> None:
                      + f" | {pct(a['tp'], a['pred'])} | "
                      + " / ".join(pct(v, a["pred"] - a["tp"]) for v in (a["fp1"], a["fp2"],
                                                                         a["pred"] - a["tp"] - a["fp1"] - a["fp2"]))
+                     + " | "
+                     + " / ".join(pct(v, a["occ"] - a["tp"]) for v in (a["fn1"], a["fn2"],
+                                                                       a["occ"] - a["tp"] - a["fn1"] - a["fn2"]))
                      + f" | {a['tp'] / max(union, 1):.3f} | {(a['seen'] + a['hidden']) / max(a['occ'], 1):.3f} |")
+    lines += ["", "Recall by obstacle kind (all scenes; a cell in several obstacles counts for each):", "",
+              "| kind | occupied cells | recall |", "|---|---:|---:|"]
+    lines += [f"| {k} | {n} | {pct(tp, n)} |" for k, (n, tp) in kinds.items()]
     text = "\n".join(lines) + "\n"
     print(text)
     if args.out:

@@ -9,7 +9,8 @@ Rows:
 
 - MultiPark rollout, ``top_k 1``: the paper's two chains (forward-first, backward-first), argmax;
 - MultiPark rollout, ``top_k 4``: eight chains (the rollout's default branching until it became 15);
-- MultiPark default: beam decoding with the default :class:`~multipark.planner.beam.BeamConfig`
+- MultiPark default: beam decoding as ``multipark plan`` runs it (its default first-segment branching,
+  ``BEAM_TOP_K``, and the default :class:`~multipark.planner.beam.BeamConfig`
   (its bound, and its wider retry for the scenes the first search leaves unsettled), safety selection;
   ``--also FILE …`` adds this row on other scene files (the complex and extreme suites: tight scenes
   take the retry, so they plan slower);
@@ -96,7 +97,7 @@ def _beam_label() -> str:
     return text + ("; bounded" if c.bound else "")
 
 
-def _planner(checkpoint, runtime: str, decoding: str, top_k: int):
+def _planner(checkpoint, runtime: str, decoding: str, top_k: int | None):
     """A learned planner; runtime ``torch-fp32`` is torch with the encoder's bfloat16 autocast off (as exported)."""
     from multipark.planner.learned import LearnedPlanner
 
@@ -135,6 +136,7 @@ def _same(a: list, b: list, tol: float) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from multipark.planner.learned import BEAM_TOP_K  # after the thread settings above
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--n", type=int, default=100, help="scenes (default: 100)")
     ap.add_argument("--warmup", type=int, default=5, help="scenes planned before timing each planner (default: 5)")
@@ -160,13 +162,13 @@ def main(argv: list[str] | None = None) -> int:
     ckpt = args.checkpoint or DEFAULT_CHECKPOINT
     rows = [("MultiPark rollout, top_k 1 (the paper's two chains)", ckpt, "rollout", 1),
             ("MultiPark rollout, top_k 4 (8 chains)", ckpt, "rollout", 4),
-            (f"MultiPark default ({_beam_label()})", ckpt, "beam", 4)]
+            (f"MultiPark default ({_beam_label()}, {BEAM_TOP_K} first-segment branches)", ckpt, "beam", None)]
     also = []
     for path in args.also:
         extra, what = _scenes(path, args.n)
         sets[str(path)] = extra
         label = f"MultiPark default, on {path.stem}"
-        also.append((label, ckpt, "beam", 4, str(path)))
+        also.append((label, ckpt, "beam", None, str(path)))
         data += f"; *{label}*: {what}"
     notes = []
     for name, label, path, required in (("parkinge2e", "ParkingE2E (greedy tokens)", args.parkinge2e, True),

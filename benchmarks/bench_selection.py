@@ -38,6 +38,7 @@ import time  # noqa: E402
 from functools import partial  # noqa: E402
 
 import numpy as np  # noqa: E402
+from branching import branches_text  # noqa: E402  (benchmarks/branching.py, beside this script)
 from machine import cpu_name  # noqa: E402  (benchmarks/machine.py, beside this script)
 
 from multipark.metrics.interval import wilson  # noqa: E402
@@ -147,13 +148,16 @@ def _summary(rows: list[dict]) -> dict:
 
 
 def main() -> None:
+    from multipark.planner.learned import BEAM_TOP_K, ROLLOUT_TOP_K  # after the thread settings above
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("scenes", nargs="+", help="scene files (all their scenes are planned)")
     ap.add_argument("--seed", default="", help="the seed of scene files without a suite record, for the report")
     ap.add_argument("--checkpoint", default=None, help="weights (default: the shipped checkpoint)")
     ap.add_argument("--decoding", default="auto", choices=("auto", "beam", "rollout"))
     ap.add_argument("--selection", default="safety", choices=("safety", "score"))
-    ap.add_argument("--top-k", type=int, default=4, help="first-segment branches per gear")
+    ap.add_argument("--top-k", type=int, default=None,
+                    help="first-segment branches per gear (default: each decoding's, as `multipark plan`: "
+                         f"{BEAM_TOP_K} for the beam, {ROLLOUT_TOP_K} for the rollout, within a model's queries)")
     ap.add_argument("--clear-first", action="store_true", help="SelectionConfig(clear_first=True)")
     ap.add_argument("--workers", type=int, default=1, help="single-threaded worker processes (at most 2 here)")
     ap.add_argument("--chunk", type=int, default=10, help="scenes per work item")
@@ -193,7 +197,7 @@ def main() -> None:
                        + ([f"--checkpoint {args.checkpoint}"] if args.checkpoint else [])
                        + ([f"--decoding {args.decoding}"] if args.decoding != "auto" else [])
                        + ([f"--selection {args.selection}"] if args.selection != "safety" else [])
-                       + ([f"--top-k {args.top_k}"] if args.top_k != 4 else [])
+                       + ([f"--top-k {args.top_k}"] if args.top_k is not None else [])
                        + (["--clear-first"] if args.clear_first else [])
                        + [f"--workers {args.workers}"] + ([f"--out {args.out}"] if args.out else [])
                        + ([f"--label '{args.label}'"] if args.label else []) + (["--append"] if args.append else []))
@@ -206,7 +210,7 @@ def main() -> None:
              f"process, {args.workers} process(es) at once; {wall:.0f} s wall.",
              f"- Package: `{package}` ({_revision(package)}); checkpoint: {args.checkpoint or 'the shipped default'}; decoding "
              f"{args.decoding}, selection {args.selection}{' (clear first)' if args.clear_first else ''}, "
-             f"{args.top_k} first-segment branches per gear.",
+             f"{branches_text(args.top_k, BEAM_TOP_K, ROLLOUT_TOP_K)}.",
              f"- Scenes: {files}.",
              "- Success and collision: the metrics of `multipark evaluate` (exact footprint against the obstacle "
              "polygons, path densified to 0.1 m); rates with 95% Wilson intervals.",

@@ -338,7 +338,8 @@ def main() -> None:
     lines += ["## Planning in camera mode", "",
               "Each scene's images are rendered from its start (`multipark.planner.camera_sensor.CameraSensor`, "
               "JPEG round trip as in training); the camera planner reads only them and the picked slot "
-              f"(beam decoding: {BEAM.branch} queries per chain, {BEAM.width} chains, up to {BEAM.max_segments} "
+              f"(beam decoding: {camera.top_k} first-segment queries per gear, then {BEAM.branch} queries per chain, "
+              f"{BEAM.width} chains, up to {BEAM.max_segments} "
               f"segments; the safety selection tests the network's own OCC at p ≥ {occ_t:g}). `raster` is the shipped "
               f"raster checkpoint (`{shown(args.raster_weights)}`) as `multipark plan` runs it, on the exact "
               "rasters of the same scenes, in the same run. Both are scored on the true obstacles by `multipark evaluate` "

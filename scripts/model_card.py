@@ -51,7 +51,7 @@ from multipark.planner.run import plan_scenes
 from multipark.scenes.levels import GENERATED_SLOT_TYPES as SLOT_TYPES
 from multipark.training.perception_noise import load_noise_config
 
-BEAM = BeamConfig()  # the sizes `multipark plan` uses by default
+BEAM = BeamConfig()  # the sizes `multipark plan` uses by default (its first_branch is the planner's top_k)
 
 COLS = [("succ_rate", "succ", "{:.3f}"), ("coll_rate", "coll rate", "{:.3f}"), ("coll_prop", "coll prop", "{:.4f}"),
         ("long_offset", "long [m]", "{:.3f}"), ("lat_offset", "lat [m]", "{:.3f}"),
@@ -229,8 +229,8 @@ def main() -> None:
              "Fixed test suites (`multipark suites`, 200 scenes per difficulty, seed 1001, mixed slot types, never "
              "trained on) and the 125 real Dragon Lake Parking scenes (`dlp`), scored by `multipark evaluate` "
              "(DESIGN.md §3). Rates are fractions of all scenes. `shipped` is the planner as `multipark plan` "
-             f"runs it: safety-guided beam decoding (multipark/planner/beam.py: {BEAM.branch} queries tried per "
-             f"chain at every segment, the {BEAM.width} chains of a scene that stay clear of the OCC raster the "
+             f"runs it: safety-guided beam decoding (multipark/planner/beam.py: {branches['shipped']} first-segment "
+             f"queries per gear, then {BEAM.branch} queries tried per chain at every later segment, the {BEAM.width} chains of a scene that stay clear of the OCC raster the "
              f"network saw kept first, most probable first, up to {BEAM.max_segments} segments per chain"
              + (f"; a scene left without a safe, clear path to the target is searched again with {BEAM.retry_width} "
                 f"chains, {BEAM.retry_branch} queries each and up to {BEAM.retry_segments} segments"

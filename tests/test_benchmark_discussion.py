@@ -46,3 +46,22 @@ def test_the_spec_refuses_a_discussion_that_is_not_a_path(tmp_path):
     spec.write_text("discussion: 3\nruns: {a: {base: multipark_cpu}}\ntables: {I: {rows: {A: a}}}\n")
     with pytest.raises(InputError, match="discussion"):
         load_spec(spec)
+
+
+def test_the_shipped_spec_names_a_stamped_discussion_of_its_own_tables():
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    spec = load_spec(root / "multipark" / "configs" / "benchmark_cpu.yaml")
+    text = (root / spec.discussion).read_text(encoding="utf-8")
+    stamp = read_stamp(text.partition("\n")[0])
+    assert stamp and set(stamp) <= set(spec.tables)
+
+
+def test_the_section_opens_with_its_heading_and_ends_with_the_text(tmp_path):
+    tables = {"I": table("I", "80.0")}
+    f = tmp_path / "d.md"
+    f.write_text(stamp_line(tables) + "\nwhy\n")
+    lines = discussion_section(str(f), tables)
+    assert lines[0] == "## Against the paper" and lines[-2] == "why"
+    assert read_stamp("<!-- written for tables: -->") is None  # an empty stamp checks nothing: not a stamp

@@ -36,7 +36,7 @@ def test_a_box_behind_a_wall_is_unseen_and_the_cars_in_view_are_not():
     occ = true_rasters(scene, bev)["occ"]
     grid = Grid.ego(bev, (0.0, 0.0, 0.0))
     mask = np.ones(occ.shape, dtype=bool)
-    g = cell_groups(scene, occ, xy, owner, grid, mask)
+    g = cell_groups(scene, occ, xy, owner, bev, mask)
     # disjoint, and together every occupied cell
     total = sum(g[k].astype(int) for k in GROUPS)
     assert total.max() == 1 and np.array_equal(total.astype(bool), occ >= 0.5)
@@ -45,3 +45,10 @@ def test_a_box_behind_a_wall_is_unseen_and_the_cars_in_view_are_not():
     car = cells_of(grid, scene.start, scene.obstacles[0].polygon) & (occ >= 0.5)
     assert car.sum() > 100 and not (g["unseen"] & car).any()
     assert (g["seen"] & car).any() and (g["hidden"] & car).any()  # its near face seen, its far side inferred
+    # the hits fall inside the obstacles they are on, not in the free cells their faces border
+    ij, inside = Grid.ego(bev, scene.start).cell_of(xy[owner >= 0], local=True)
+    assert inside.all() and (occ[ij[:, 0], ij[:, 1]] >= 0.5).mean() > 0.95
+    # an obstacle needs min_hits rays to count as seen: past its own hits, it is unseen
+    many = int(np.bincount(owner[owner >= 0]).max()) + 1
+    g_strict = cell_groups(scene, occ, xy, owner, bev, mask, min_hits=many)
+    assert not g_strict["hidden"].any() and g_strict["unseen"].sum() > g["unseen"].sum()

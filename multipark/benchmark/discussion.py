@@ -24,7 +24,7 @@ _STAMP = re.compile(r"^<!--\s*written for tables:(?P<body>.*?)-->\s*$")
 
 
 def fingerprint(table: Table) -> str:
-    """10 hex digits of the SHA-256 of ``table``'s Markdown (its cells, notes and what is missing)."""
+    """10 hex digits of the SHA-256 of ``table``'s Markdown (its title, cells and notes: a pending cell is "–")."""
     return hashlib.sha256(table.markdown().encode("utf-8")).hexdigest()[:10]
 
 
@@ -34,11 +34,11 @@ def stamp_line(tables: dict[str, Table]) -> str:
 
 
 def read_stamp(line: str) -> dict[str, str] | None:
-    """``table id -> fingerprint`` of a stamp line, or ``None`` when ``line`` is not one."""
+    """``table id -> fingerprint`` of a stamp line, or ``None`` when ``line`` is not one (or names no table)."""
     m = _STAMP.match(line.strip())
     if m is None:
         return None
-    return dict(part.split("=", 1) for part in m.group("body").split() if "=" in part)
+    return dict(part.split("=", 1) for part in m.group("body").split() if "=" in part) or None
 
 
 def discussion_section(path: str | None, tables: dict[str, Table]) -> list[str]:
@@ -48,7 +48,7 @@ def discussion_section(path: str | None, tables: dict[str, Table]) -> list[str]:
     lines = ["## Against the paper", ""]
     file = Path(path)
     try:
-        text = file.read_text(encoding="utf-8")
+        text = file.read_text(encoding="utf-8-sig")
     except FileNotFoundError:
         return lines + [f"Not written yet (`{path}` is missing). Its first line: `{stamp_line(tables)}`.", ""]
     except (OSError, UnicodeDecodeError) as e:
@@ -60,11 +60,16 @@ def discussion_section(path: str | None, tables: dict[str, Table]) -> list[str]:
         lines += [f"Hand-written in `{path}`, which does not say which tables it was written for (its first line "
                   f"should be `{stamp_line(tables)}`): its figures may not be the tables' above.", ""]
     else:
-        changed = [tid for tid, fp in written.items() if tid not in tables or fingerprint(tables[tid]) != fp]
-        if changed:
-            lines += [f"Hand-written in `{path}`. **Tables {', '.join(changed)} changed since it was written**: "
-                      "where the text quotes them, trust the tables. Once the text is brought up to date, its first "
-                      f"line: `{stamp_line({t: tables[t] for t in written if t in tables})}`.", ""]
+        gone = [tid for tid in written if tid not in tables]
+        changed = [tid for tid, fp in written.items() if tid in tables and fingerprint(tables[tid]) != fp]
+        if gone or changed:
+            now = {t: tables[t] for t in written if t in tables} or tables
+            lines += [f"Hand-written in `{path}`. "
+                      + (f"**Tables {', '.join(changed)} changed since it was written**" if changed else "")
+                      + ("; " if changed and gone else "")
+                      + (f"**Tables {', '.join(gone)} are no longer in the report**" if gone else "")
+                      + ": where the text quotes them, trust the tables. Once the text is brought up to date, its "
+                      f"first line: `{stamp_line(now)}`.", ""]
         else:
             lines += [f"Hand-written in `{path}`, for the tables as they stand above "
                       f"(Tables {', '.join(written)}).", ""]

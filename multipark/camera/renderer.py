@@ -102,6 +102,12 @@ class Renderer:
         draw_ego = self.config.draw_ego and ego_drawable(scene.vehicle, positions, self.config.geometry)
         return build_scene_mesh(scene, pose, look, rng, self.config.geometry, draw_ego=draw_ego)
 
+    def look_and_mesh(self, scene: Scene, rng: np.random.Generator, pose) -> tuple[Appearance, SceneMesh]:
+        """A sample's look and the scene's triangles seen from ``pose``, drawn from ``rng`` in the order
+        :meth:`render` draws them (so a caller that casts the rig's rays itself sees what the images show)."""
+        look = sample_appearance(rng, len(self.rig.cameras), self.config.appearance)
+        return look, self.mesh(scene, np.asarray(pose, dtype=float).reshape(3), look, rng)
+
     def render(self, scene: Scene, rng: np.random.Generator, pose=None) -> dict[str, np.ndarray]:
         """Every camera's image of ``scene`` seen from ``pose``.
 
@@ -114,8 +120,7 @@ class Renderer:
             ``{camera name: (H, W, 3) uint8 RGB}`` in rig order.
         """
         pose = np.asarray(scene.start if pose is None else pose, dtype=float).reshape(3)
-        look = sample_appearance(rng, len(self.rig.cameras), self.config.appearance)
-        mesh = self.mesh(scene, pose, look, rng)
+        look, mesh = self.look_and_mesh(scene, rng, pose)
         colour = self.shade(mesh, look, pose)
         out = {}
         for k, cam in enumerate(self.rig.cameras):

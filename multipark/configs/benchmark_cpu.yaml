@@ -52,15 +52,16 @@ figure:
 # sees images rendered from each replanning pose) on the fixed
 # suites, scored on the executed trajectory; drive files OUT/plans/NAME/drives-SET.json.
 # An empty list (or no section) switches it off; `--no-closed-loop` does for one call.
-# where and why the tables differ from the paper's: a hand-written file, included in results.md with a note when
-# the tables it was written for have changed since (multipark/benchmark/discussion.py)
-discussion: docs/results_discussion.md
 closed_loop:
   runs: [expert, multipark, multipark_cam]   # run names of this spec; "expert" is the expert planner
   scenes: 100              # the first 100 scenes of each suite (null: as many as the open loop uses; driving
                            # costs seconds a scene, so the closed loop takes half the open-loop scenes)
   workers: 2               # scenes driven in parallel
   replan: true             # replan at gear shifts, after drifting and after stopping short
+
+# where and why the tables differ from the paper's: a hand-written file, included in results.md with a note when
+# the tables it was written for have changed since (multipark/benchmark/discussion.py)
+discussion: docs/results_discussion.md
 
 # Each run: a base config and field overrides (dotted keys). Runs with identical effective configs
 # are trained once (here multipark_no_occ is goalstatus: MultiPark without the OCC input).
