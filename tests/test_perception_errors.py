@@ -69,7 +69,9 @@ def test_plan_cli_with_perception_errors_and_with_a_camera_checkpoint(tmp_path, 
                  "--camera-seed", "2", "--keep-unsafe", "--occ-threshold", "0.4"]) == 0  # untrained: may be unsafe
     pf = json.loads(out.read_text())
     assert pf["planner"] == "multipark-camera" and pf["camera"]["seed"] == 2 and pf["camera"]["occ_threshold"] == 0.4
-    assert pf["decoding"] == "beam" and pf["top_k"] == 4  # the beam's default branching, recorded
+    from multipark.planner.learned import BEAM_TOP_K
+
+    assert pf["decoding"] == "beam" and pf["top_k"] == BEAM_TOP_K == 15  # the beam's default branching, recorded
     assert any(p["ok"] for p in pf["plans"])
     assert all(np.allclose(p["path"]["segments"][0]["poses"][0], simple_scene(p["scene_id"]).start)
                for p in pf["plans"] if p["ok"])
