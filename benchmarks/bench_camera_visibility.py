@@ -38,7 +38,7 @@ from machine import cpu_name  # benchmarks/machine.py, beside this script
 from scipy.ndimage import binary_dilation
 
 from multipark.bev.grid import Grid
-from multipark.bev.raster import cover_polygons, fill_polygons
+from multipark.bev.raster import obstacle_cells
 from multipark.camera.perception import perception_rasters, radius_mask
 from multipark.camera.visibility import GROUPS, cell_groups, obstacle_hits
 from multipark.io.atomic import write_bytes_atomic
@@ -89,11 +89,10 @@ def main() -> None:
         o1, o2 = binary_dilation(o_all, structure=ring1), binary_dilation(o_all, structure=ring2)
         p1, p2 = binary_dilation(p_all, structure=ring1), binary_dilation(p_all, structure=ring2)
         grid = Grid.ego(planner.bev, scene.start)
-        fill = cover_polygons if planner.bev.occ_fill == "cover" else fill_polygons
         for kind in OBSTACLE_KINDS:  # recall by obstacle kind
             polys = [np.asarray(ob.polygon, dtype=float) for ob in scene.obstacles if ob.kind == kind]
             if polys:
-                cells = fill(grid, polys) & o
+                cells = obstacle_cells(grid, polys, planner.bev) & o
                 kinds.setdefault(kind, [0, 0])
                 kinds[kind][0] += int(cells.sum())
                 kinds[kind][1] += int((cells & p).sum())
@@ -127,9 +126,7 @@ def main() -> None:
              "recall: seen / hidden / unseen | precision | false cells: 1 / 2 / farther from the truth | "
              "missed cells: 1 / 2 / farther from a predicted one | OCC IoU | ideal IoU (seen objects exact) |",
              "|---|---:|---:|---:|---:|---|---:|---|---|---:|---:|"]
-    for key in [*(k for k in acc if k != "all"), "all"]:
-        if key not in acc:
-            continue
+    for key in sorted(acc, key=lambda k: k == "all"):  # the difficulties as met, then all
         a = acc[key]
         union = a["occ"] + a["pred"] - a["tp"]
         lines.append(f"| {key} | {a['occ']} | {pct(a['seen'], a['occ'])} | {pct(a['hidden'], a['occ'])} | "

@@ -250,6 +250,13 @@ def bilinear(grid: Grid, values: np.ndarray, points, local: bool = False, fill: 
 
 
 # ---------------------------------------------------------------------------- scene rasters
+def obstacle_cells(grid: Grid, polygons: Sequence[np.ndarray], config: BEVConfig) -> np.ndarray:
+    """The OCC cells of obstacle ``polygons`` (world frame) on ``grid``, filled as ``config.occ_fill`` says
+    (:func:`fill_polygons` for ``"centre"``, :func:`cover_polygons` for ``"cover"``)."""
+    fill = cover_polygons if config.occ_fill == "cover" else fill_polygons
+    return fill(grid, polygons)
+
+
 def render_bev(scene: Scene, pose=None, config: BEVConfig = BEVConfig(), with_esdf: bool = True,
                psd_width: float = PSD_LINE_WIDTH) -> dict[str, np.ndarray]:
     """The BEV rasters of a scene in the ego frame of ``pose`` (DESIGN.md §1).
@@ -276,8 +283,7 @@ def render_bev(scene: Scene, pose=None, config: BEVConfig = BEVConfig(), with_es
         warnings.warn(f"scene {scene.id}: the target slot reaches outside the BEV extent "
                       f"x [{config.x_min}, {config.x_max}] m, y [{config.y_min}, {config.y_max}] m",
                       BEVExtentWarning, stacklevel=2)
-    fill = cover_polygons if config.occ_fill == "cover" else fill_polygons
-    occ = fill(grid, scene.obstacle_polygons())
+    occ = obstacle_cells(grid, scene.obstacle_polygons(), config)
     psd = draw_outlines(grid, [s.corners for s in scene.slots] + [target], psd_width)
     out = {
         "occ": occ.astype(np.float32),

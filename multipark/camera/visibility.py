@@ -18,7 +18,7 @@ import shapely
 
 from multipark.bev.config import BEVConfig
 from multipark.bev.grid import Grid
-from multipark.bev.raster import cover_polygons, fill_polygons
+from multipark.bev.raster import obstacle_cells
 from multipark.camera.renderer import cast
 from multipark.camera.scene_mesh import EGO, FLOOR, LINE
 from multipark.geometry.se2 import to_frame
@@ -77,7 +77,6 @@ def cell_groups(scene: Scene, occ: np.ndarray, xy: np.ndarray, owner: np.ndarray
     seen[ij[inside, 0], ij[inside, 1]] = True
     counts = np.bincount(owner[on], minlength=len(scene.obstacles))
     polygons = [np.asarray(ob.polygon, dtype=float) for k, ob in enumerate(scene.obstacles) if counts[k] >= min_hits]
-    fill = cover_polygons if bev.occ_fill == "cover" else fill_polygons
-    visible = fill(grid, polygons) if polygons else np.zeros(occ.shape, dtype=bool)
+    visible = obstacle_cells(grid, polygons, bev)
     o = (occ >= 0.5) & mask
     return {"seen": o & seen, "hidden": o & ~seen & visible, "unseen": o & ~seen & ~visible}
