@@ -92,14 +92,14 @@ def test_camera_mode_forward_shapes(rig_file):
     assert out["rollout"]["waypoints"].shape == (3, 4, ns, npc + 1, 3)
     scene = model.encode(b["bev"], b["target_pose"], images)
     assert scene["memory"].shape == (3, (cfg.bev_height // 8) * (cfg.bev_width // 8) + 1, cfg.d_model)
-    bev_feats = model.encoder.camera(images)
+    bev_feats = model.encoder.camera(images)["features"]
     assert bev_feats.shape == (3, cfg.camera_features, cfg.bev_height, cfg.bev_width)
     model.eval()
     gen = model.generate(b["bev"], b["target_pose"], top_k=1, images=images)
     assert gen["final_pose"].shape == (3, 2, 3)
     # floats in [0, 1] read as the uint8 images they come from
-    a = model.encoder.camera(images)
-    f = model.encoder.camera(images.float() / 255.0)
+    a = model.encoder.camera(images)["features"]
+    f = model.encoder.camera(images.float() / 255.0)["features"]
     assert torch.allclose(a, f, atol=1e-5)
     with pytest.raises(ValueError, match="needs images"):
         model.encode(b["bev"], b["target_pose"])

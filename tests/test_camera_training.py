@@ -15,18 +15,24 @@ from tests.camera_helpers import write_tiny_rig
 from tests.test_model_batches import tiny_config
 
 
-def test_a_camera_mode_config_trains_a_few_steps(tmp_path):
+def _camera_run(tmp_path, loss: LossConfig = LossConfig(rollout_top_k=1), **model_fields) -> TrainConfig:
+    """A tiny camera-mode run: two scenes, the tiny rig (24 x 40 images), a coarse BEV, 2 + 1 steps."""
     recipe = tmp_path / "recipe.yaml"
     recipe.write_text("dataset:\n  scenes: 2\n  seed: 5\n  shard_size: 2\n  difficulty_mix: {normal: 1.0}\n"
                       "  type_mix: {perpendicular: 1.0}\n  along_starts: 0\n")
     model = tiny_config(input_mode="camera", camera_rig=str(write_tiny_rig(tmp_path)), camera_channels=(8, 8, 16),
                         camera_features=8, bev_height=40, bev_width=32, bev_resolution=0.8, bev_x_max=16.0,
-                        bev_y_max=12.8)
-    cfg = TrainConfig(model=model, loss=LossConfig(rollout_top_k=1), noise=NoiseConfig(), batch_size=2,
-                      stage1_steps=2, stage2_steps=1, warmup_steps=0, log_every=1, val_every=0, val_max_samples=2,
-                      ckpt_every=100, progress=False, num_threads=1,
-                      data=dict(train_dir=str(tmp_path / "train"), train_dataset=str(recipe),
-                                val_dir=str(tmp_path / "val"), val_scenes=1, workers=1, max_points=64))
+                        bev_y_max=12.8, **model_fields)
+    return TrainConfig(model=model, loss=loss, noise=NoiseConfig(), batch_size=2,
+                       stage1_steps=2, stage2_steps=1, warmup_steps=0, log_every=1, val_every=0, val_max_samples=2,
+                       ckpt_every=100, progress=False, num_threads=1,
+                       data=dict(train_dir=str(tmp_path / "train"), train_dataset=str(recipe),
+                                 val_dir=str(tmp_path / "val"), val_scenes=1, workers=1, max_points=64))
+
+
+def test_a_camera_mode_config_trains_a_few_steps(tmp_path):
+    cfg = _camera_run(tmp_path)
+    model = cfg.model
     train_set, val_set = prepare_data(cfg, report=False)
     assert (tmp_path / "train" / "cameras" / "shard-00000.zip").exists()
     assert (tmp_path / "val" / "cameras" / "shard-00000.zip").exists()
@@ -44,6 +50,20 @@ def test_a_camera_mode_config_trains_a_few_steps(tmp_path):
     batch = {k: v.unsqueeze(0) for k, v in item.items()}
     out = loaded.model(batch["bev"], batch["target_pose"], torch.zeros(1, 1, 3), images=batch["images"])
     assert out["occ_logits"].shape == (1, model.bev_height, model.bev_width)
+
+
+def test_the_depth_lift_trains_on_rendered_depths(tmp_path):
+    cfg = _camera_run(tmp_path, LossConfig(rollout_top_k=1, w_depth=0.5), camera_depth_bins=8)
+    train_set, val_set = prepare_data(cfg, report=False)
+    item = train_set[0]
+    depth = item["depth_gt"]
+    assert depth.shape == (4, 6, 10) and depth.dtype == torch.float32  # the 24 x 40 images' feature cells
+    assert torch.isfinite(depth).any() and (depth[torch.isfinite(depth)] > 0).all()
+    torch.testing.assert_close(train_set[0]["depth_gt"], depth, equal_nan=True)  # kept, not drawn anew
+    train(cfg, train_set, val_set, tmp_path / "run")
+    with open(tmp_path / "run" / "train.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert rows and all(math.isfinite(float(r["loss_depth"])) and float(r["loss_depth"]) > 0 for r in rows)
 
 
 def test_warm_start_copies_the_matching_tensors_and_keeps_the_rest_fresh(tmp_path):

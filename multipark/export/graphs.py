@@ -108,6 +108,9 @@ class CameraGraph(nn.Module):
 
     def __init__(self, camera: nn.Module) -> None:
         super().__init__()
+        if getattr(camera, "lift", None) is not None:
+            raise ValueError("the ONNX export does not yet cover the camera mode's depth lift (model.camera_depth_bins "
+                             "> 0: its splat is a sparse sum ONNX cannot express); export a model without it")
         self.camera_names = camera.camera_names
         self.image_shape = camera.image_shape
         self.backbone = camera.backbone
@@ -115,12 +118,12 @@ class CameraGraph(nn.Module):
         self.normalise = camera.normalise
         self.planes = camera.planes  # the merge of several IPM planes, or None
 
-    def forward(self, images: Tensor) -> Tensor:
-        """``(B, C, 3, H, W)`` float images in ``[0, 1]`` -> ``(B, F, H_bev, W_bev)``."""
+    def forward(self, images: Tensor) -> dict[str, Tensor]:
+        """``(B, C, 3, H, W)`` float images in ``[0, 1]`` -> ``features`` ``(B, F, H_bev, W_bev)``."""
         c = len(self.camera_names)
         feats = self.backbone(self.normalise(images).flatten(0, 1))  # (B * C, F, h, w)
         bev = self.ipm(feats.reshape((-1, c) + tuple(feats.shape[1:])))
-        return bev if self.planes is None else self.planes(bev)
+        return {"features": bev if self.planes is None else self.planes(bev)}
 
 
 def _attend(q: Tensor, k: Tensor, v: Tensor) -> Tensor:

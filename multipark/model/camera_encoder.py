@@ -15,6 +15,13 @@ smeared across the floor beyond it) and a 1x1 convolution merges the planes per 
 ``camera_features`` channels, so the BEV encoder reads the same width either way. The default,
 ``(0.0,)``, is the paper's flat-floor IPM.
 
+``ModelConfig.camera_depth_bins > 0`` adds a depth lift beside the IPM
+(:class:`~multipark.model.camera_lift.DepthLift`): each feature cell's context placed along its ray
+by a predicted depth distribution, which ``loss.w_depth`` supervises with the rendered depths. Its
+``camera_lift_features`` channels enter the same ``camera_features`` channels through a 1x1
+convolution that starts at zero, so a model warm-started from one without the lift starts out
+computing what that model computes.
+
 History frames: the paper feeds ``t`` past frames. This front end sees one frame, the one at
 the planning start. The data engine's samples are static scenes seen from single start poses;
 there is no recorded drive whose past frames would align with a sample, and rendering past
@@ -39,6 +46,7 @@ from multipark.camera.ipm import build_ipm
 from multipark.camera.rig import Rig, load_rig
 from multipark.model.camera_backbone import STRIDE, ImageBackbone
 from multipark.model.camera_ipm import IPMSampler
+from multipark.model.camera_lift import DepthLift
 from multipark.model.config import ModelConfig
 
 IMAGE_MEAN, IMAGE_STD = 0.45, 0.25  # of the renderer's images, roughly: inputs near zero mean, unit spread
@@ -88,18 +96,30 @@ class CameraBEV(nn.Module):
                 self.planes.weight.zero_()
                 self.planes.bias.zero_()
                 self.planes.weight[torch.arange(f), torch.arange(f) * z] = 1.0
+        self.lift = None
+        if config.depth_lift:
+            self.lift = DepthLift(rig, bev, STRIDE, backbone_shape(*self.image_shape), f, config.camera_lift_features,
+                                  config.depth_bins())
+            self.lift_out = nn.Conv2d(config.camera_lift_features, f, 1)
+            nn.init.zeros_(self.lift_out.weight)
+            nn.init.zeros_(self.lift_out.bias)
 
     def normalise(self, images: Tensor) -> Tensor:
         """``(..., 3, H, W)`` uint8 or ``[0, 1]`` floats -> float32, about zero mean and unit spread."""
         x = images.float() / 255.0 if images.dtype == torch.uint8 else images.float()
         return (x - IMAGE_MEAN) / IMAGE_STD
 
-    def forward(self, images: Tensor) -> Tensor:
-        """``(B, C, 3, H, W)`` images -> ``(B, F, H_bev, W_bev)`` BEV features."""
+    def forward(self, images: Tensor) -> dict[str, Tensor]:
+        """``(B, C, 3, H, W)`` images -> ``features`` ``(B, F, H_bev, W_bev)`` BEV features and, with the depth
+        lift, ``depth_logits`` ``(B, C, N + 1, h, w)`` (:class:`~multipark.model.camera_lift.DepthLift`)."""
         b, c = images.shape[:2]
         if c != len(self.camera_names) or tuple(images.shape[2:]) != (3, *self.image_shape):
             raise ValueError(f"expected images (B, {len(self.camera_names)}, 3, {self.image_shape[0]}, "
                              f"{self.image_shape[1]}), got {tuple(images.shape)}")
-        feats = self.backbone(self.normalise(images).flatten(0, 1))  # (B * C, F, h, w)
-        bev = self.ipm(feats.unflatten(0, (b, c)))
-        return bev if self.planes is None else self.planes(bev)
+        feats = self.backbone(self.normalise(images).flatten(0, 1)).unflatten(0, (b, c))  # (B, C, F, h, w)
+        bev = self.ipm(feats)
+        bev = bev if self.planes is None else self.planes(bev)
+        if self.lift is None:
+            return {"features": bev}
+        lifted = self.lift(feats)
+        return {"features": bev + self.lift_out(lifted["features"]), "depth_logits": lifted["depth_logits"]}

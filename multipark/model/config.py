@@ -10,7 +10,9 @@ METHODS = ("multipark", "goalstatus") + MODEL_KINDS[1:]  # ModelConfig.method: w
 INPUT_MODES = ("raster", "camera")
 CAMERA_BACKBONES = ("mbconv", "resnet", "efficientnet_b0")  # multipark/model/camera_backbone.py
 CAMERA_FIELDS = ("input_mode", "camera_rig", "camera_backbone", "camera_channels", "camera_features", "camera_merge",
-                 "camera_heights", "camera_head_skip", "camera_head_decoder")
+                 "camera_heights", "camera_head_skip", "camera_head_decoder", "camera_depth_bins", "camera_depth_range",
+                 "camera_lift_features")
+DEPTH_FIELDS = ("camera_depth_bins", "camera_depth_range", "camera_lift_features")  # read with camera_depth_bins > 0
 
 
 @dataclass
@@ -77,11 +79,16 @@ class ModelConfig:
     #   the flat-floor IPM; several give one feature set per height, merged by a 1x1 convolution (multipark/model/camera_encoder.py)
     camera_head_skip: bool = False  # the OCC / PSD heads also read the full-resolution camera features (bev_encoder.py)
     camera_head_decoder: bool = False  # a U-Net decoder refines the OCC / PSD heads to full resolution (bev_encoder.py)
+    camera_depth_bins: int = 0  # > 0: a depth lift beside the IPM, this many distance bins along each feature ray
+    #   (multipark/model/camera_lift.py), its depth head supervised where loss.w_depth > 0; 0 = the IPM alone
+    camera_depth_range: tuple[float, ...] = (0.5, 16.5)  # [m] near and far edge of the depth bins along a ray
+    camera_lift_features: int = 16  # L: context channels the depth lift places on the BEV grid
 
     def __post_init__(self) -> None:
         self.encoder_channels = tuple(int(c) for c in self.encoder_channels)
         self.camera_channels = tuple(int(c) for c in self.camera_channels)
         self.camera_heights = tuple(float(z) for z in self.camera_heights)
+        self.camera_depth_range = tuple(float(d) for d in self.camera_depth_range)
         self._check_camera()
         if self.d_model % self.n_heads:
             raise ValueError(f"d_model={self.d_model} is not a multiple of n_heads={self.n_heads}")
@@ -122,8 +129,31 @@ class ModelConfig:
         z = self.camera_heights
         if not z or min(z) < 0.0 or max(z) > 3.0 or len(set(z)) != len(z):
             raise ValueError(f"camera_heights must be distinct heights within [0, 3] m, at least one, got {list(z)}")
+        if self.camera_depth_bins < 0 or self.camera_lift_features < 1:
+            raise ValueError(f"camera_depth_bins must be >= 0 and camera_lift_features positive, got "
+                             f"{self.camera_depth_bins} and {self.camera_lift_features}")
+        if self.camera_depth_bins:
+            self.depth_bins()  # a range it refuses is named here
         if not (self.use_occ and self.use_psd):
             raise ValueError("input_mode 'camera' reads no OCC or PSD rasters: use_occ and use_psd must stay true")
+
+    def depth_bins(self):
+        """The depth lift's :class:`~multipark.camera.depth.DepthBins` (``camera_depth_range``, ``camera_depth_bins``).
+
+        Raises:
+            ValueError: a range that is not two distances ``0 <= near < far``.
+        """
+        from multipark.camera.depth import DepthBins
+
+        if len(self.camera_depth_range) != 2:
+            raise ValueError(f"camera_depth_range must be [near, far], got {list(self.camera_depth_range)}")
+        near, far = self.camera_depth_range
+        return DepthBins(near=near, far=far, count=max(self.camera_depth_bins, 1))
+
+    @property
+    def depth_lift(self) -> bool:
+        """Whether the camera front end has a depth lift (camera mode, ``camera_depth_bins > 0``)."""
+        return self.camera_mode and self.camera_depth_bins > 0
 
     @property
     def camera_mode(self) -> bool:
@@ -166,11 +196,16 @@ class ModelConfig:
         d["encoder_channels"] = list(self.encoder_channels)
         d["camera_channels"] = list(self.camera_channels)
         d["camera_heights"] = list(self.camera_heights)
+        d["camera_depth_range"] = list(self.camera_depth_range)
         if not self.camera_mode:
             for name in CAMERA_FIELDS:
                 d.pop(name)
-        elif not self.camera_head_decoder:
-            d.pop("camera_head_decoder")  # a camera config without it reads (and is fingerprinted) as before
+        else:
+            if not self.camera_head_decoder:
+                d.pop("camera_head_decoder")  # a camera config without it reads (and is fingerprinted) as before
+            if not self.camera_depth_bins:
+                for name in DEPTH_FIELDS:
+                    d.pop(name)  # as without the depth lift
         return d
 
     @classmethod

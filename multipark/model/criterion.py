@@ -35,12 +35,30 @@ from multipark.model.targets import SegmentTargets
 
 IMITATION_KEYS = ("loss_wpt", "loss_cur", "loss_prob", "loss_val")
 HEATMAP_KEYS = ("loss_occ", "loss_psd")
+DEPTH_KEYS = ("loss_depth",)  # the camera mode's depth lift (loss.w_depth > 0)
 OUTCOME_KEYS = ("loss_endpoint", "loss_collision")
 
 
 def _masked_mean(x: Tensor, mask: Tensor) -> Tensor:
     mask = mask.to(x.dtype)
     return (x * mask).sum() / mask.sum().clamp(min=1.0)
+
+
+def depth_labels(depth: Tensor, bins) -> Tensor:
+    """Rendered distances ``(...)`` [m] (``inf``: nothing met; ``nan``: outside the field of view) -> int64 labels
+    of :class:`~multipark.camera.depth.DepthBins` ``bins`` (as its ``labels``; −1 for nan, ``count`` beyond ``far``)."""
+    near, width, count = bins.near, bins.width, bins.count
+    k = torch.floor((depth.clamp(min=near) - near) / width).clamp(max=count - 1)
+    k = torch.where(depth < bins.far, k, torch.full_like(k, count))
+    return torch.where(torch.isnan(depth), torch.full_like(k, -1), k).long()
+
+
+def depth_loss(logits: Tensor, depth: Tensor, bins) -> Tensor:
+    """Mean cross-entropy of depth logits ``(B, C, N + 1, h, w)`` against rendered distances ``(B, C, h, w)``
+    over the rays within the field of view (0 when there is none)."""
+    labels = depth_labels(depth.to(torch.float32), bins)
+    ce = F.cross_entropy(logits.flatten(0, 1).float(), labels.flatten(0, 1), ignore_index=-1, reduction="sum")
+    return ce / (labels >= 0).sum().clamp(min=1)
 
 
 def soft_dice_loss(logits: Tensor, target: Tensor, smooth: float = 1.0) -> Tensor:
@@ -89,7 +107,7 @@ class MultiParkCriterion(nn.Module):
         self.outcome_esdf = self.esdf if not loss.collision_margin else EgoESDF(
             grown_outline(outline, loss.collision_margin), mode=loss.esdf_mode, resolution=loss.esdf_resolution)
         self.weight_dict = {"loss_wpt": loss.w_waypoint, "loss_cur": loss.w_curvature, "loss_prob": loss.w_score,
-                            "loss_val": loss.w_validity, "loss_occ": loss.w_occ, "loss_psd": loss.w_psd,
+                            "loss_val": loss.w_validity, "loss_occ": loss.w_occ, "loss_psd": loss.w_psd, "loss_depth": loss.w_depth,
                             "loss_endpoint": loss.outcome_weight * loss.w_endpoint,
                             "loss_collision": loss.outcome_weight * loss.w_collision}
 
@@ -120,6 +138,11 @@ class MultiParkCriterion(nn.Module):
                 out[name] = F.binary_cross_entropy_with_logits(logits, target)
             if cfg.w_dice > 0.0:
                 out[name] = out[name] + cfg.w_dice * soft_dice_loss(logits, target)
+        if cfg.w_depth > 0.0 and "depth_logits" in outputs:
+            if "depth_gt" not in batch:
+                raise ValueError("loss.w_depth > 0 needs the batch's depth_gt (the rendered depths of the feature "
+                                 "rays: ShardDataset(depth=...))")
+            out["loss_depth"] = depth_loss(outputs["depth_logits"], batch["depth_gt"], self.model_cfg.depth_bins())
         return out
 
     def imitation_losses(self, outputs: dict[str, Tensor], batch: dict[str, Tensor],

@@ -28,7 +28,7 @@ from multipark.model.config import ModelConfig
 from multipark.model.decoder import SegmentDecoder
 from multipark.model.pose_ops import wrap
 from multipark.model.queries import gear_row, row_gear
-from multipark.model.scene_encoder import SceneEncoder
+from multipark.model.scene_encoder import SceneEncoder, perception_outputs
 
 
 def _pick(t: Tensor, rows: Tensor, queries: Tensor) -> Tensor:
@@ -93,7 +93,7 @@ class MultiPark(nn.Module):
         """
         scene = self.encode(bev, target_pose, images)
         out = self.decode(scene, starts)
-        out["occ_logits"], out["psd_logits"] = scene["occ_logits"], scene["psd_logits"]
+        out.update(perception_outputs(scene))
         if rollout_top_k > 0:
             out["rollout"] = self.rollout(scene, rollout_top_k, rollout_include)
         return out

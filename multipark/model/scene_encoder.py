@@ -70,14 +70,19 @@ class SceneEncoder(nn.Module):
         y = cfg.bev_y_max - (j + 0.5) * cell
         return torch.stack(torch.meshgrid(x, y, indexing="ij"), dim=-1).reshape(-1, 2)
 
-    def bev_input(self, bev: Tensor, images: Tensor | None) -> Tensor:
-        """What the BEV encoder reads: the rasters (channels switched off zeroed), or in camera mode
-        ``(B, camera_features + 1, H, W)``, the camera features and the target channel."""
+    def bev_input(self, bev: Tensor, images: Tensor | None) -> dict[str, Tensor]:
+        """What the BEV encoder reads, ``input``: the rasters (channels switched off zeroed), or in camera mode
+        ``(B, camera_features + 1, H, W)``, the camera features and the target channel; in camera mode with
+        the depth lift also its ``depth_logits``."""
         if not self.config.camera_mode:
-            return self.mask_channels(bev)
+            return {"input": self.mask_channels(bev)}
         if images is None:
             raise ValueError("a camera-mode model needs images (B, C, 3, H, W)")
-        return torch.cat([self.camera(images), bev[:, TARGET:TARGET + 1].to(torch.float32)], dim=1)
+        cam = self.camera(images)
+        out = {"input": torch.cat([cam["features"], bev[:, TARGET:TARGET + 1].to(torch.float32)], dim=1)}
+        if "depth_logits" in cam:
+            out["depth_logits"] = cam["depth_logits"]
+        return out
 
     def forward(self, bev: Tensor, target_pose: Tensor, images: Tensor | None = None) -> dict[str, Tensor]:
         """Encode a scene.
@@ -90,10 +95,12 @@ class SceneEncoder(nn.Module):
         Returns:
             ``memory`` ``(B, T, D)`` tokens (``T = h*w + 1``, the target token last),
             ``memory_pos`` ``(B, T, D)`` key position encodings, ``target_pose`` ``(B, 3)``,
-            ``occ_logits`` / ``psd_logits`` ``(B, H, W)``.
+            ``occ_logits`` / ``psd_logits`` ``(B, H, W)``; with the camera mode's depth lift ``depth_logits``
+            ``(B, C, N + 1, h, w)``.
         """
         cfg = self.config
-        enc = self.bev_encoder(self.bev_input(bev, images))
+        seen = self.bev_input(bev, images)
+        enc = self.bev_encoder(seen["input"])
         feats = enc["features"]
         pool = cfg.token_pool
         if pool > 1:  # pad the far edges to whole pools: (B, C, h8, w8) -> (B, C, pool * h, pool * w)
@@ -107,5 +114,14 @@ class SceneEncoder(nn.Module):
         centres_t = points_to_frame(target_pose[:, None, :], centres[None])  # (B, h*w, 2)
         origin = torch.zeros_like(centres_t[:, :1])
         pos = sine_embed_xy(torch.cat([centres_t, origin], dim=1), d, cfg.pe_min_period, cfg.pe_max_period)
-        return {"memory": memory, "memory_pos": pos, "target_pose": target_pose,
-                "occ_logits": enc["occ_logits"], "psd_logits": enc["psd_logits"]}
+        out = {"memory": memory, "memory_pos": pos, "target_pose": target_pose,
+               "occ_logits": enc["occ_logits"], "psd_logits": enc["psd_logits"]}
+        if "depth_logits" in seen:
+            out["depth_logits"] = seen["depth_logits"]
+        return out
+
+
+def perception_outputs(scene: dict[str, Tensor]) -> dict[str, Tensor]:
+    """The perception heads of an encoded scene, as every network's ``forward`` returns them: ``occ_logits``,
+    ``psd_logits`` and, where the camera front end has a depth lift, ``depth_logits``."""
+    return {k: scene[k] for k in ("occ_logits", "psd_logits", "depth_logits") if k in scene}

@@ -86,15 +86,24 @@ def prepare_data(config: TrainConfig, report: bool = True):
     opts = dict(bev=bev_config_of(m), max_segments=m.n_segments, pieces=m.n_pieces, max_points=d.max_points,
                 images=m.camera_mode)
     roots = [folder for folder, _ in sources]
-    train = ShardDataset(roots if len(roots) > 1 else roots[0], kinds=d.kinds, cache=True,
-                         cache_dir=Path(d.train_dir) / ".items", **opts)
+    dataset = ShardDataset
+    if m.depth_lift and config.loss.w_depth > 0.0:  # items with the rendered depths of the feature rays
+        from functools import partial
+
+        from multipark.camera.rig import load_rig
+        from multipark.dataset.camera_depth import DepthShardDataset
+        from multipark.model.camera_backbone import STRIDE
+
+        dataset = partial(DepthShardDataset, rig=load_rig(m.camera_rig), stride=STRIDE)
+    train = dataset(roots if len(roots) > 1 else roots[0], kinds=d.kinds, cache=True,
+                    cache_dir=Path(d.train_dir) / ".items", **opts)
     val = None
     if val_cfg is not None:
         if report:
             sys.stdout.write(f"validation data: {d.val_dir}\n")
         build_dataset(d.val_dir, val_cfg, workers=d.workers, validation=True)
         _render_cameras(config, d.val_dir, report)
-        val = ShardDataset(d.val_dir, kinds=("full",), **opts)
+        val = dataset(d.val_dir, kinds=("full",), **opts)
     return train, val
 
 

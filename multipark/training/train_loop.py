@@ -25,7 +25,7 @@ from torch.utils.data import DataLoader, Dataset, DistributedSampler
 from tqdm import tqdm
 
 from multipark.model.build import build_anchors, build_criterion, build_model
-from multipark.model.criterion import HEATMAP_KEYS, IMITATION_KEYS, OUTCOME_KEYS
+from multipark.model.criterion import DEPTH_KEYS, HEATMAP_KEYS, IMITATION_KEYS, OUTCOME_KEYS
 from multipark.training import distributed as ddp
 from multipark.training.batching import length_grouped_batches
 from multipark.training.checkpoint import load_checkpoint, rng_state, save_checkpoint, set_rng_state
@@ -39,7 +39,7 @@ from multipark.training.step import train_step
 from multipark.training.validation import ValHook, validate
 from multipark.training.warm_start import warm_start
 
-LOSS_COLUMNS = ("loss",) + IMITATION_KEYS + HEATMAP_KEYS + OUTCOME_KEYS + ("grad_norm",)
+LOSS_COLUMNS = ("loss",) + IMITATION_KEYS + HEATMAP_KEYS + OUTCOME_KEYS + DEPTH_KEYS + ("grad_norm",)
 
 
 def seed_everything(seed: int) -> None:

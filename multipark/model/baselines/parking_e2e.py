@@ -21,7 +21,7 @@ from torch import Tensor, nn
 from multipark.model.baselines.coord_tokens import CoordTokenizer
 from multipark.model.baselines.waypoint_path import chunk_output, points_to_chunks
 from multipark.model.config import ModelConfig
-from multipark.model.scene_encoder import SceneEncoder
+from multipark.model.scene_encoder import SceneEncoder, perception_outputs
 
 
 class ParkingE2E(nn.Module):
@@ -69,8 +69,7 @@ class ParkingE2E(nn.Module):
             ``token_logits`` ``(B, T, V)``, ``occ_logits`` / ``psd_logits`` ``(B, H, W)``.
         """
         scene = self.encode(bev, target_pose, images)
-        return {"token_logits": self.token_logits(scene, tokens), "occ_logits": scene["occ_logits"],
-                "psd_logits": scene["psd_logits"]}
+        return {"token_logits": self.token_logits(scene, tokens), **perception_outputs(scene)}
 
     def grammar_mask(self, position: int, like: Tensor) -> Tensor:
         """``(V,)`` additive mask of the tokens allowed at sequence ``position`` (1 = the first x)."""

@@ -17,7 +17,7 @@ from torch import Tensor, nn
 
 from multipark.model.baselines.waypoint_path import chunk_output, points_to_chunks
 from multipark.model.config import ModelConfig
-from multipark.model.scene_encoder import SceneEncoder
+from multipark.model.scene_encoder import SceneEncoder, perception_outputs
 
 
 class ParkingMLP(nn.Module):
@@ -58,7 +58,7 @@ class ParkingMLP(nn.Module):
         pose = torch.stack([t[:, 0], t[:, 1], torch.cos(t[:, 2]), torch.sin(t[:, 2])], dim=-1)
         out = self.mlp(torch.cat([mem[:, :-1].mean(1), mem[:, -1], pose], dim=-1)).view(b, cfg.n_paths, -1)
         return {"path_poses": out[..., 1:].reshape(b, cfg.n_paths, cfg.path_points, 3),
-                "path_logits": out[..., 0], "occ_logits": scene["occ_logits"], "psd_logits": scene["psd_logits"]}
+                "path_logits": out[..., 0], **perception_outputs(scene)}
 
     @torch.no_grad()
     def generate(self, bev: Tensor, target_pose: Tensor, top_k: int = 1, images: Tensor | None = None,

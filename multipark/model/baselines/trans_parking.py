@@ -22,7 +22,7 @@ from torch import Tensor, nn
 from multipark.model.baselines.coord_tokens import CoordTokenizer
 from multipark.model.baselines.waypoint_path import chunk_output, points_to_chunks
 from multipark.model.config import ModelConfig
-from multipark.model.scene_encoder import SceneEncoder
+from multipark.model.scene_encoder import SceneEncoder, perception_outputs
 
 
 def interactive_mask(t: int, device: torch.device) -> Tensor:
@@ -80,8 +80,7 @@ class TransParking(nn.Module):
         """
         scene = self.encode(bev, target_pose, images)
         x_logits, y_logits = self.stream_logits(scene, x_tokens, y_tokens)
-        return {"x_logits": x_logits, "y_logits": y_logits, "occ_logits": scene["occ_logits"],
-                "psd_logits": scene["psd_logits"]}
+        return {"x_logits": x_logits, "y_logits": y_logits, **perception_outputs(scene)}
 
     @torch.no_grad()
     def generate(self, bev: Tensor, target_pose: Tensor, top_k: int = 1, images: Tensor | None = None,

@@ -18,7 +18,7 @@ from torch import Tensor, nn
 
 from multipark.model.baselines.waypoint_path import chunk_output, points_to_chunks
 from multipark.model.config import ModelConfig
-from multipark.model.scene_encoder import SceneEncoder
+from multipark.model.scene_encoder import SceneEncoder, perception_outputs
 
 
 class TransFuser(nn.Module):
@@ -61,8 +61,7 @@ class TransFuser(nn.Module):
             z = self.gru(torch.cat([x, goal], dim=-1), z)
             x = x + self.delta(z)
             points.append(x)
-        return {"path_points": torch.stack(points, dim=1), "occ_logits": scene["occ_logits"],
-                "psd_logits": scene["psd_logits"]}
+        return {"path_points": torch.stack(points, dim=1), **perception_outputs(scene)}
 
     @torch.no_grad()
     def generate(self, bev: Tensor, target_pose: Tensor, top_k: int = 1, images: Tensor | None = None,
