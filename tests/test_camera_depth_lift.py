@@ -11,7 +11,9 @@ from multipark.camera.rig import load_rig
 from multipark.model.camera_encoder import CameraBEV, model_bev_config
 from multipark.model.camera_lift import DepthLift, splat_geometry
 from multipark.model.config import ModelConfig
-from multipark.model.criterion import depth_labels, depth_loss
+from multipark.camera.renderer import RenderConfig
+from multipark.camera.scene_mesh import GeometryRanges
+from multipark.model.criterion import depth_loss
 from multipark.scenes.model import Obstacle
 from tests.helpers import box
 from tests.test_camera_render import BOX, STILL, floor_scene
@@ -22,7 +24,6 @@ def test_bins_label_distances_and_the_beyond_class():
     d = np.array([0.2, 1.0, 1.99, 2.0, 4.99, 5.0, np.inf, np.nan])
     assert bins.labels(d).tolist() == [0, 0, 0, 1, 3, 4, 4, IGNORE]
     assert np.allclose(bins.centres(), [1.5, 2.5, 3.5, 4.5])
-    assert depth_labels(torch.tensor(d, dtype=torch.float32), bins).tolist() == bins.labels(d).tolist()
     with pytest.raises(ValueError, match="near < far"):
         DepthBins(near=3.0, far=2.0)
 
@@ -110,13 +111,30 @@ def test_a_lift_warm_started_from_a_model_without_it_computes_the_same():
 
 def test_depth_loss_ignores_rays_outside_the_view_and_falls_when_right():
     bins = DepthBins(near=0.5, far=4.5, count=4)
-    depth = torch.tensor([[[[1.0, np.nan], [10.0, np.inf]]]])  # (B, C, h, w): bin 0, ignored, beyond, beyond
+    labels = torch.from_numpy(bins.labels(np.array([[[[1.0, np.nan], [10.0, np.inf]]]])))  # bin 0, -, beyond x 2
+    assert labels.tolist() == [[[[0, IGNORE], [4, 4]]]]
     logits = torch.zeros(1, 1, 5, 2, 2)
-    flat = depth_loss(logits, depth, bins)
-    assert torch.isclose(flat, torch.log(torch.tensor(5.0)))
-    logits[0, 0, 0, 0, 0] = logits[0, 0, 4, 1, :] = 10.0
+    assert torch.isclose(depth_loss(logits, labels), torch.log(torch.tensor(5.0)))
+    logits[0, 0, 0, 0, 0] = logits[0, 0, 4, 1, 0] = logits[0, 0, 4, 1, 1] = 10.0
     logits[0, 0, 2, 0, 1] = 50.0  # the ignored ray: no effect
-    assert depth_loss(logits, depth, bins) < 1e-3
+    assert depth_loss(logits, labels) < 1e-3
+
+
+def test_the_depths_meet_the_mesh_the_images_show():
+    """Box heights drawn at random: the rays that meet the box are the pixels where the box is rendered."""
+    still = RenderConfig(appearance=STILL.appearance, geometry=GeometryRanges(box_height=(0.3, 2.0)), draw_ego=False)
+    renderer = Renderer(load_rig("default"), still)
+    boxes = [Obstacle("box", box(x, y, 0.8, 0.8)) for x, y in ((5.0, 0.8), (6.5, -1.2), (8.0, 0.4))]
+    scene, bare = floor_scene(boxes), floor_scene()
+    rays = feature_rays(renderer.rig, 4)
+    for seed in (1, 2, 3):
+        depth = true_depths(renderer, scene, np.random.default_rng(seed), scene.start, rays)
+        floor = true_depths(renderer, bare, np.random.default_rng(seed), scene.start, rays)
+        a = renderer.render(scene, np.random.default_rng(seed))["front"].astype(int)
+        b = renderer.render(bare, np.random.default_rng(seed))["front"].astype(int)
+        drawn = np.abs(a - b).sum(axis=2)[::4, ::4] > 0  # the feature cells' pixels where the boxes show
+        met = ~np.isclose(depth[0], floor[0], equal_nan=True)  # the front camera's rays that meet a box first
+        assert met.sum() > 10 and np.array_equal(met, drawn)
 
 
 def test_the_lift_fields_stay_out_of_a_config_without_it():
@@ -127,3 +145,9 @@ def test_the_lift_fields_stay_out_of_a_config_without_it():
     with pytest.raises(ValueError, match="camera_depth_range"):
         _camera_config(camera_depth_bins=8, camera_depth_range=(1.0,))
     assert model_bev_config(_camera_config()).shape == (200, 160)
+    from multipark.model import LossConfig
+    from multipark.training import TrainConfig
+
+    with pytest.raises(ValueError, match="w_depth"):  # a depth loss without a lift to supervise
+        TrainConfig(model=_camera_config(), loss=LossConfig(w_depth=0.5))
+    TrainConfig(model=_camera_config(camera_depth_bins=8), loss=LossConfig(w_depth=0.5))

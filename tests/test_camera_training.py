@@ -56,10 +56,10 @@ def test_the_depth_lift_trains_on_rendered_depths(tmp_path):
     cfg = _camera_run(tmp_path, LossConfig(rollout_top_k=1, w_depth=0.5), camera_depth_bins=8)
     train_set, val_set = prepare_data(cfg, report=False)
     item = train_set[0]
-    depth = item["depth_gt"]
-    assert depth.shape == (4, 6, 10) and depth.dtype == torch.float32  # the 24 x 40 images' feature cells
-    assert torch.isfinite(depth).any() and (depth[torch.isfinite(depth)] > 0).all()
-    torch.testing.assert_close(train_set[0]["depth_gt"], depth, equal_nan=True)  # kept, not drawn anew
+    labels = item["depth_labels"]
+    assert labels.shape == (4, 6, 10) and labels.dtype == torch.int64  # the 24 x 40 images' feature cells
+    assert labels.min() >= -1 and labels.max() <= 8 and ((labels >= 0) & (labels < 8)).any()
+    assert torch.equal(train_set[0]["depth_labels"], labels)  # kept, not drawn anew
     train(cfg, train_set, val_set, tmp_path / "run")
     with open(tmp_path / "run" / "train.csv", newline="") as f:
         rows = list(csv.DictReader(f))

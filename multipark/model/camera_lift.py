@@ -29,6 +29,7 @@ from torch import Tensor, nn
 from multipark.bev.config import BEVConfig
 from multipark.bev.grid import Grid
 from multipark.camera.depth import DepthBins, feature_rays
+from multipark.camera.depth import feature_shape as rays_shape
 from multipark.camera.rig import Rig
 from multipark.model.camera_ipm import _csr_buffers, _SparseRows
 
@@ -80,11 +81,11 @@ class DepthLift(nn.Module):
         self.head = nn.Sequential(nn.Conv2d(in_features, in_features, 3, padding=1, bias=False),
                                   nn.GroupNorm(8 if in_features % 8 == 0 else 1, in_features), nn.SiLU(),
                                   nn.Conv2d(in_features, bins.classes + context, 1))
+        rays = rays_shape(*rig.cameras[0].shape, stride)
+        if rays != self.feature_shape:
+            raise ValueError(f"feature maps of {self.feature_shape} cells do not match the rig's {rig.cameras[0].shape} "
+                             f"images at stride {stride} ({rays} cells)")
         source, cell = splat_geometry(rig, bev, stride, bins)
-        h, w = self.feature_shape
-        n_src = self.n_cameras * h * w * bins.count
-        if source.size and int(source.max()) >= n_src:
-            raise ValueError(f"the backbone's {h}x{w} feature maps do not match the rig's images at stride {stride}")
         matrix = sp.coo_matrix((np.ones(len(cell), dtype=np.float32), (cell, np.arange(len(cell)))),
                                shape=(self.bev_shape[0] * self.bev_shape[1], len(cell))).tocsr()
         crow, col, val = _csr_buffers(matrix)

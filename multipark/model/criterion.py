@@ -44,20 +44,10 @@ def _masked_mean(x: Tensor, mask: Tensor) -> Tensor:
     return (x * mask).sum() / mask.sum().clamp(min=1.0)
 
 
-def depth_labels(depth: Tensor, bins) -> Tensor:
-    """Rendered distances ``(...)`` [m] (``inf``: nothing met; ``nan``: outside the field of view) -> int64 labels
-    of :class:`~multipark.camera.depth.DepthBins` ``bins`` (as its ``labels``; −1 for nan, ``count`` beyond ``far``)."""
-    near, width, count = bins.near, bins.width, bins.count
-    k = torch.floor((depth.clamp(min=near) - near) / width).clamp(max=count - 1)
-    k = torch.where(depth < bins.far, k, torch.full_like(k, count))
-    return torch.where(torch.isnan(depth), torch.full_like(k, -1), k).long()
-
-
-def depth_loss(logits: Tensor, depth: Tensor, bins) -> Tensor:
-    """Mean cross-entropy of depth logits ``(B, C, N + 1, h, w)`` against rendered distances ``(B, C, h, w)``
-    over the rays within the field of view (0 when there is none)."""
-    labels = depth_labels(depth.to(torch.float32), bins)
-    ce = F.cross_entropy(logits.flatten(0, 1).float(), labels.flatten(0, 1), ignore_index=-1, reduction="sum")
+def depth_loss(logits: Tensor, labels: Tensor) -> Tensor:
+    """Mean cross-entropy of depth logits ``(B, C, N + 1, h, w)`` against labels ``(B, C, h, w)``
+    (:meth:`multipark.camera.depth.DepthBins.labels`: −1 outside the field of view, no loss; 0 when all are)."""
+    ce = F.cross_entropy(logits.flatten(0, 1).float(), labels.flatten(0, 1).long(), ignore_index=-1, reduction="sum")
     return ce / (labels >= 0).sum().clamp(min=1)
 
 
@@ -139,10 +129,10 @@ class MultiParkCriterion(nn.Module):
             if cfg.w_dice > 0.0:
                 out[name] = out[name] + cfg.w_dice * soft_dice_loss(logits, target)
         if cfg.w_depth > 0.0 and "depth_logits" in outputs:
-            if "depth_gt" not in batch:
-                raise ValueError("loss.w_depth > 0 needs the batch's depth_gt (the rendered depths of the feature "
-                                 "rays: ShardDataset(depth=...))")
-            out["loss_depth"] = depth_loss(outputs["depth_logits"], batch["depth_gt"], self.model_cfg.depth_bins())
+            if "depth_labels" not in batch:
+                raise ValueError("loss.w_depth > 0 needs the batch's depth_labels (the rendered depths of the feature "
+                                 "rays, multipark.dataset.camera_depth.DepthShardDataset)")
+            out["loss_depth"] = depth_loss(outputs["depth_logits"], batch["depth_labels"])
         return out
 
     def imitation_losses(self, outputs: dict[str, Tensor], batch: dict[str, Tensor],

@@ -25,7 +25,7 @@ class LossConfig:
     heatmap_loss: str = "bce"  # "bce" or "focal" (sigmoid focal loss)
     focal_alpha: float = 0.25  # focal loss: weight of positive pixels
     focal_gamma: float = 2.0  # focal loss: focusing exponent
-    w_depth: float = 0.0  # camera mode with the depth lift (model.camera_depth_bins > 0): cross-entropy of its depth head against the rendered depths of the feature rays (batch "depth_gt"; criterion.depth_loss); 0 = the lift learns from the other losses alone
+    w_depth: float = 0.0  # camera mode with the depth lift (model.camera_depth_bins > 0): cross-entropy of its depth head against the rendered depths of the feature rays (batch "depth_labels", multipark/dataset/camera_depth.py; criterion.depth_loss); 0 = the lift learns from the other losses alone
     w_dice: float = 0.0  # > 0: each heatmap loss also gets this times a soft Dice loss (1 - soft Dice per sample, criterion.soft_dice_loss), which rewards the overlap IoU scores and sharp edges; 0 = the BCE / focal term alone
     # --- argmax finetuning (paper Eq. 8)
     imitation_weight: float = 1.0  # λ_i on the imitation terms in stage 2; 0 = ablation "w/o imitation"

@@ -82,6 +82,9 @@ class TrainConfig:
             raise ValueError(f"lr and stage2_lr must be positive, got {self.lr}, {self.stage2_lr}")
         if self.weight_decay < 0 or self.grad_clip < 0 or not 0 <= self.min_lr_ratio <= 1:
             raise ValueError("weight_decay and grad_clip must be >= 0 and min_lr_ratio within [0, 1]")
+        if self.loss.w_depth > 0.0 and not self.model.depth_lift:
+            raise ValueError(f"loss.w_depth = {self.loss.w_depth} supervises the camera mode's depth lift, which this "
+                             "model has not (model.input_mode: camera and model.camera_depth_bins > 0)")
         if self.loss.outcome_modalities != "none" and self.loss.rollout_top_k < 1:
             raise ValueError(f"loss.rollout_top_k must be >= 1 when outcome_modalities is "
                              f"{self.loss.outcome_modalities!r}, got {self.loss.rollout_top_k}")

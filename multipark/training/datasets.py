@@ -94,7 +94,7 @@ def prepare_data(config: TrainConfig, report: bool = True):
         from multipark.dataset.camera_depth import DepthShardDataset
         from multipark.model.camera_backbone import STRIDE
 
-        dataset = partial(DepthShardDataset, rig=load_rig(m.camera_rig), stride=STRIDE)
+        dataset = partial(DepthShardDataset, rig=load_rig(m.camera_rig), stride=STRIDE, bins=m.depth_bins())
     train = dataset(roots if len(roots) > 1 else roots[0], kinds=d.kinds, cache=True,
                     cache_dir=Path(d.train_dir) / ".items", **opts)
     val = None
