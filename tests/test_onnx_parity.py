@@ -21,7 +21,7 @@ pytest.importorskip("onnxruntime")
 
 from multipark.cli.main import main  # noqa: E402
 from multipark.export import export_onnx  # noqa: E402
-from multipark.export.graphs import GatherIPM  # noqa: E402
+from multipark.export.graphs import GatherIPM, ScatterLift  # noqa: E402
 from multipark.export.ort_model import load_ort_model, onnx_export_for  # noqa: E402
 from multipark.io.scene_io import write_scenes  # noqa: E402
 from multipark.model import build_model  # noqa: E402
@@ -180,13 +180,13 @@ def _save(path, cfg):
     return path
 
 
-@pytest.fixture(scope="module", params=["flat", "planes+skip"])
+@pytest.fixture(scope="module", params=["flat", "planes+skip", "lift"])
 def camera_ckpt(tmp_path_factory, request):
-    """A camera checkpoint: the flat-floor IPM, or two IPM planes, the heads' skips and their U-Net decoder
-    (their weights drawn at random, not at their neutral start, so that the graph's use of them shows)."""
+    """A camera checkpoint: the flat-floor IPM; two IPM planes, the heads' skips and their U-Net decoder; or the
+    depth lift (their weights drawn at random, not at their neutral start, so that the graph's use of them shows)."""
     folder = tmp_path_factory.mktemp("onnx-camera")
-    extra = {} if request.param == "flat" else dict(camera_heights=(0.0, 0.7), camera_head_skip=True,
-                                                             camera_head_decoder=True)
+    extra = {"flat": {}, "planes+skip": dict(camera_heights=(0.0, 0.7), camera_head_skip=True, camera_head_decoder=True),
+             "lift": dict(camera_depth_bins=8, camera_lift_features=4)}[request.param]
     cfg = tiny_config(input_mode="camera", camera_rig=str(write_tiny_rig(folder)), camera_channels=(8, 8, 16),
                       camera_features=8, n_segments=3, **extra)
     path = _save(folder / "camera.pt", cfg)
@@ -194,7 +194,7 @@ def camera_ckpt(tmp_path_factory, request):
         state = torch.load(path)
         gen = torch.Generator().manual_seed(1)
         for k, v in state["model"].items():
-            if ".planes." in k or "_skip." in k or ".head_decoder." in k:
+            if ".planes." in k or "_skip." in k or ".head_decoder." in k or ".lift_out." in k:
                 state["model"][k] = torch.randn(v.shape, generator=gen) * 0.3
         torch.save(state, path)
     return path
@@ -206,6 +206,9 @@ def test_gather_ipm_is_the_sparse_product(camera_ckpt):
     x = torch.randn(2, cam.ipm.cameras, 8, *cam.ipm.feature_shape)
     assert gather(x).shape == (2, 8 * cam.ipm.planes, *cam.ipm.bev_shape)
     assert torch.allclose(gather(x), cam.ipm(x), atol=1e-6)
+    if cam.lift is not None:  # and the lift's scatter-add is its sparse sum
+        with torch.no_grad():
+            assert torch.allclose(ScatterLift(cam.lift)(x), cam.lift(x)["features"], atol=1e-5)
 
 
 def test_camera_mode_matches_torch(camera_ckpt, tmp_path):

@@ -21,6 +21,8 @@ Operators replaced for ONNX / ONNX Runtime (the torch modules themselves are not
   product in a custom autograd function that ONNX cannot express: :class:`GatherIPM`, the same
   fixed linear map as ``K`` gathers of fixed feature cells with fixed weights (the CSR rows padded
   to their longest, padding weight 0) summed per BEV cell;
+- camera mode's depth lift (:class:`~multipark.model.camera_lift.DepthLift`), the same sparse product:
+  :class:`ScatterLift`, a scatter-add of its points into their fixed BEV cells;
 - ``torch.logspace`` (the sinusoids' wavelengths), which the exporter lacks: computed while
   exporting, outside the trace, so it enters the graphs as the constant it is
   (:func:`constant_logspace`);
@@ -102,28 +104,61 @@ class GatherIPM(nn.Module):
         return y.unflatten(2, (self.planes,) + self.bev_shape).flatten(1, 2)
 
 
+class ScatterLift(nn.Module):
+    """:class:`~multipark.model.camera_lift.DepthLift` with its sparse sum as a scatter-add (``ScatterElements``,
+    reduction ``add``) and reshapes that keep the batch axis dynamic: the same points, probabilities and cells."""
+
+    def __init__(self, lift: nn.Module) -> None:
+        super().__init__()
+        self.head = lift.head
+        self.bins = lift.bins.count
+        self.context = lift.context
+        self.n_cameras = lift.n_cameras
+        self.bev_shape = tuple(lift.bev_shape)
+        self.register_buffer("source", lift.source.clone())
+        self.register_buffer("source_cell", lift.source_cell.clone())
+        self.register_buffer("cell", lift.col_t.clone())  # point k's BEV cell: the one entry of row k of the transpose
+
+    def forward(self, features: Tensor) -> Tensor:
+        """``(B, C, F, h, w)`` -> ``(B, L, H_bev, W_bev)`` (the lift's ``features``; its depth logits are not exported)."""
+        c, n = self.n_cameras, self.bins
+        h, w = features.shape[-2:]
+        y = self.head(features.flatten(0, 1))  # (B·C, N + 1 + L, h, w)
+        prob = y[:, :n + 1].softmax(dim=1)[:, :n]  # (B·C, N, h, w)
+        prob = prob.reshape((-1, c) + tuple(prob.shape[1:])).permute(0, 1, 3, 4, 2).flatten(1)  # (B, C·h·w·N)
+        ctx = y[:, n + 1:].reshape(-1, c, self.context, h, w).permute(0, 2, 1, 3, 4).flatten(2)  # (B, L, C·h·w)
+        points = ctx.index_select(2, self.source_cell) * prob.index_select(1, self.source).unsqueeze(1)  # (B, L, K)
+        cells = self.bev_shape[0] * self.bev_shape[1]
+        index = self.cell.view(1, 1, -1).expand_as(points)
+        out = torch.zeros_like(points[..., :1]).expand(-1, -1, cells).contiguous().scatter_add(2, index, points)
+        return out.unflatten(2, self.bev_shape)
+
+
 class CameraGraph(nn.Module):
     """:class:`~multipark.model.camera_encoder.CameraBEV` with :class:`GatherIPM` and reshapes that keep
     the batch axis dynamic (the torch module unflattens by the traced batch size, a constant in a graph)."""
 
     def __init__(self, camera: nn.Module) -> None:
         super().__init__()
-        if getattr(camera, "lift", None) is not None:
-            raise ValueError("the ONNX export does not yet cover the camera mode's depth lift (model.camera_depth_bins "
-                             "> 0: its splat is a sparse sum ONNX cannot express); export a model without it")
         self.camera_names = camera.camera_names
         self.image_shape = camera.image_shape
         self.backbone = camera.backbone
         self.ipm = GatherIPM(camera.ipm)
         self.normalise = camera.normalise
         self.planes = camera.planes  # the merge of several IPM planes, or None
+        self.lift = ScatterLift(camera.lift) if camera.lift is not None else None  # the depth lift, or None
+        self.lift_out = camera.lift_out if camera.lift is not None else None
 
     def forward(self, images: Tensor) -> dict[str, Tensor]:
         """``(B, C, 3, H, W)`` float images in ``[0, 1]`` -> ``features`` ``(B, F, H_bev, W_bev)``."""
         c = len(self.camera_names)
         feats = self.backbone(self.normalise(images).flatten(0, 1))  # (B * C, F, h, w)
-        bev = self.ipm(feats.reshape((-1, c) + tuple(feats.shape[1:])))
-        return {"features": bev if self.planes is None else self.planes(bev)}
+        feats = feats.reshape((-1, c) + tuple(feats.shape[1:]))  # (B, C, F, h, w)
+        bev = self.ipm(feats)
+        bev = bev if self.planes is None else self.planes(bev)
+        if self.lift is not None:
+            bev = bev + self.lift_out(self.lift(feats))
+        return {"features": bev}
 
 
 def _attend(q: Tensor, k: Tensor, v: Tensor) -> Tensor:
