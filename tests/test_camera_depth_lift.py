@@ -6,13 +6,12 @@ import torch
 
 from multipark.bev.config import BEVConfig
 from multipark.camera.depth import IGNORE, DepthBins, feature_rays, true_depths
-from multipark.camera.renderer import Renderer
+from multipark.camera.renderer import RenderConfig, Renderer
 from multipark.camera.rig import load_rig
+from multipark.camera.scene_mesh import GeometryRanges
 from multipark.model.camera_encoder import CameraBEV, model_bev_config
 from multipark.model.camera_lift import DepthLift, splat_geometry
 from multipark.model.config import ModelConfig
-from multipark.camera.renderer import RenderConfig
-from multipark.camera.scene_mesh import GeometryRanges
 from multipark.model.criterion import depth_loss
 from multipark.scenes.model import Obstacle
 from tests.helpers import box

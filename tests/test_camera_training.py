@@ -15,8 +15,10 @@ from tests.camera_helpers import write_tiny_rig
 from tests.test_model_batches import tiny_config
 
 
-def _camera_run(tmp_path, loss: LossConfig = LossConfig(rollout_top_k=1), **model_fields) -> TrainConfig:
-    """A tiny camera-mode run: two scenes, the tiny rig (24 x 40 images), a coarse BEV, 2 + 1 steps."""
+def _camera_run(tmp_path, loss: LossConfig | None = None, **model_fields) -> TrainConfig:
+    """A tiny camera-mode run: two scenes, the tiny rig (24 x 40 images), a coarse BEV, 2 + 1 steps
+    (``loss`` default: ``LossConfig(rollout_top_k=1)``)."""
+    loss = LossConfig(rollout_top_k=1) if loss is None else loss
     recipe = tmp_path / "recipe.yaml"
     recipe.write_text("dataset:\n  scenes: 2\n  seed: 5\n  shard_size: 2\n  difficulty_mix: {normal: 1.0}\n"
                       "  type_mix: {perpendicular: 1.0}\n  along_starts: 0\n")
