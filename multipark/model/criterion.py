@@ -60,13 +60,24 @@ def soft_dice_loss(logits: Tensor, target: Tensor, smooth: float = 1.0) -> Tenso
     return (1.0 - (2.0 * (p * t).sum(1) + smooth) / (p.sum(1) + t.sum(1) + smooth)).mean()
 
 
-def sigmoid_focal_loss(logits: Tensor, target: Tensor, alpha: float, gamma: float) -> Tensor:
-    """Mean sigmoid focal loss (Lin et al. 2017) over all elements."""
+def sigmoid_focal_loss(logits: Tensor, target: Tensor, alpha: float, gamma: float,
+                       weight: Tensor | None = None) -> Tensor:
+    """Mean sigmoid focal loss (Lin et al. 2017) over all elements (each times ``weight`` where given)."""
     p = torch.sigmoid(logits)
     ce = F.binary_cross_entropy_with_logits(logits, target, reduction="none")
     p_t = p * target + (1 - p) * (1 - target)
     a_t = alpha * target + (1 - alpha) * (1 - target)
-    return (a_t * ce * (1 - p_t) ** gamma).mean()
+    loss = a_t * ce * (1 - p_t) ** gamma
+    return (loss if weight is None else loss * weight).mean()
+
+
+def kind_weights(kinds: Tensor, weight: float) -> Tensor:
+    """Per-cell OCC loss weights from kind codes ``(B, H, W)`` (:mod:`multipark.dataset.obstacle_kinds`):
+    ``weight`` on the cells of obstacles other than parked cars, 1 elsewhere."""
+    from multipark.dataset.obstacle_kinds import CAR, FREE
+
+    other = (kinds != FREE) & (kinds != CAR)
+    return torch.where(other, torch.full_like(kinds, weight, dtype=torch.float32), torch.ones_like(kinds, dtype=torch.float32))
 
 
 def grown_outline(outline, margin: float) -> np.ndarray:
@@ -122,16 +133,22 @@ class MultiParkCriterion(nn.Module):
         out = {}
         for key, name in (("occ", "loss_occ"), ("psd", "loss_psd")):
             logits, target = outputs[f"{key}_logits"], batch[f"{key}_gt"].to(outputs[f"{key}_logits"].dtype)
+            weight = None
+            if key == "occ" and cfg.occ_kind_weight != 1.0:
+                if "occ_kinds" not in batch:
+                    raise ValueError("loss.occ_kind_weight needs the batch's occ_kinds (the obstacle kind of each OCC "
+                                     "cell, multipark.dataset.labelled.LabelledShardDataset(obstacle_kinds=True))")
+                weight = kind_weights(batch["occ_kinds"], cfg.occ_kind_weight).to(logits.dtype)
             if cfg.heatmap_loss == "focal":
-                out[name] = sigmoid_focal_loss(logits, target, cfg.focal_alpha, cfg.focal_gamma)
+                out[name] = sigmoid_focal_loss(logits, target, cfg.focal_alpha, cfg.focal_gamma, weight)
             else:
-                out[name] = F.binary_cross_entropy_with_logits(logits, target)
+                out[name] = F.binary_cross_entropy_with_logits(logits, target, weight=weight)
             if cfg.w_dice > 0.0:
                 out[name] = out[name] + cfg.w_dice * soft_dice_loss(logits, target)
         if cfg.w_depth > 0.0 and "depth_logits" in outputs:
             if "depth_labels" not in batch:
                 raise ValueError("loss.w_depth > 0 needs the batch's depth_labels (the rendered depths of the feature "
-                                 "rays, multipark.dataset.camera_depth.DepthShardDataset)")
+                                 "rays, multipark.dataset.labelled.LabelledShardDataset(depth=...))")
             out["loss_depth"] = depth_loss(outputs["depth_logits"], batch["depth_labels"])
         return out
 

@@ -26,6 +26,7 @@ class LossConfig:
     focal_alpha: float = 0.25  # focal loss: weight of positive pixels
     focal_gamma: float = 2.0  # focal loss: focusing exponent
     w_depth: float = 0.0  # camera mode with the depth lift (model.camera_depth_bins > 0): cross-entropy of its depth head against the rendered depths of the feature rays (batch "depth_labels", multipark/dataset/camera_depth.py; criterion.depth_loss); 0 = the lift learns from the other losses alone
+    occ_kind_weight: float = 1.0  # weight of the OCC loss on the cells of the obstacles other than parked cars (walls, curbs, pillars, boxes; batch "occ_kinds", multipark/dataset/obstacle_kinds.py) against 1 for every other cell; 1 = all cells alike
     w_dice: float = 0.0  # > 0: each heatmap loss also gets this times a soft Dice loss (1 - soft Dice per sample, criterion.soft_dice_loss), which rewards the overlap IoU scores and sharp edges; 0 = the BCE / focal term alone
     # --- argmax finetuning (paper Eq. 8)
     imitation_weight: float = 1.0  # λ_i on the imitation terms in stage 2; 0 = ablation "w/o imitation"
@@ -52,6 +53,8 @@ class LossConfig:
             raise ValueError(f"loss.esdf_mode must be 'grid' or 'analytic', got {self.esdf_mode!r}")
         if not self.w_depth >= 0.0:
             raise ValueError(f"loss.w_depth must be non-negative, got {self.w_depth}")
+        if not self.occ_kind_weight > 0.0:
+            raise ValueError(f"loss.occ_kind_weight must be positive, got {self.occ_kind_weight}")
         if not self.w_dice >= 0.0:
             raise ValueError(f"loss.w_dice must be non-negative, got {self.w_dice}")
         if not 0.0 <= self.collision_margin <= 1.0:
@@ -65,6 +68,8 @@ class LossConfig:
             d.pop("w_dice")  # as without the option
         if not self.w_depth:
             d.pop("w_depth")  # as without the option
+        if self.occ_kind_weight == 1.0:
+            d.pop("occ_kind_weight")  # as without the option
         return d
 
     @classmethod

@@ -87,14 +87,20 @@ def prepare_data(config: TrainConfig, report: bool = True):
                 images=m.camera_mode)
     roots = [folder for folder, _ in sources]
     dataset = ShardDataset
-    if m.depth_lift and config.loss.w_depth > 0.0:  # items with the rendered depths of the feature rays
+    obstacle_kinds = config.loss.occ_kind_weight != 1.0  # items with the obstacle kind of each OCC cell
+    depth = m.depth_lift and config.loss.w_depth > 0.0  # items with the rendered depths of the feature rays
+    if obstacle_kinds or depth:
         from functools import partial
 
-        from multipark.camera.rig import load_rig
-        from multipark.dataset.camera_depth import DepthShardDataset
-        from multipark.model.camera_backbone import STRIDE
+        from multipark.dataset.labelled import DepthLabels, LabelledShardDataset
 
-        dataset = partial(DepthShardDataset, rig=load_rig(m.camera_rig), stride=STRIDE, bins=m.depth_bins())
+        labels = None
+        if depth:
+            from multipark.camera.rig import load_rig
+            from multipark.model.camera_backbone import STRIDE
+
+            labels = DepthLabels(rig=load_rig(m.camera_rig), stride=STRIDE, bins=m.depth_bins())
+        dataset = partial(LabelledShardDataset, depth=labels, obstacle_kinds=obstacle_kinds)
     train = dataset(roots if len(roots) > 1 else roots[0], kinds=d.kinds, cache=True,
                     cache_dir=Path(d.train_dir) / ".items", **opts)
     val = None
