@@ -51,7 +51,8 @@ def test_the_splat_puts_each_ray_where_its_depth_says():
     rig = load_rig("default")
     bev = BEVConfig()
     bins = DepthBins(near=0.5, far=16.5, count=16)
-    lift = DepthLift(rig, bev, 4, (24, 40), in_features=8, context=2, bins=bins)
+    lift = DepthLift(rig, bev, 4, in_features=8, context=2, bins=bins)
+    assert lift.feature_shape == (24, 40)
     with torch.no_grad():  # every ray certain of bin 5, context (1, 2)
         last = lift.head[-1]
         last.weight.zero_()

@@ -98,8 +98,7 @@ class CameraBEV(nn.Module):
                 self.planes.weight[torch.arange(f), torch.arange(f) * z] = 1.0
         self.lift = None
         if config.depth_lift:
-            self.lift = DepthLift(rig, bev, STRIDE, backbone_shape(*self.image_shape), f, config.camera_lift_features,
-                                  config.depth_bins())
+            self.lift = DepthLift(rig, bev, STRIDE, f, config.camera_lift_features, config.depth_bins())
             self.lift_out = nn.Conv2d(config.camera_lift_features, f, 1)
             nn.init.zeros_(self.lift_out.weight)
             nn.init.zeros_(self.lift_out.bias)

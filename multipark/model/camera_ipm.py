@@ -120,6 +120,13 @@ def _csr_buffers(matrix: sp.csr_matrix) -> tuple[Tensor, Tensor, Tensor]:
             torch.from_numpy(matrix.data.astype(np.float32)))
 
 
+def csr_tensor(crow: Tensor, col: Tensor, val: Tensor, shape: tuple[int, int]) -> Tensor:
+    """A sparse CSR tensor of ``shape`` viewing the buffers (their invariants hold by construction, unchecked)."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="Sparse CSR tensor support is in beta")
+        return torch.sparse_csr_tensor(crow, col, val, shape, check_invariants=False)
+
+
 class _SparseRows(torch.autograd.Function):
     """``Y = (M · Xᵀ)ᵀ`` for a fixed sparse ``M`` ``(n, m)`` and dense ``X`` ``(r, m)``; ``dX = (Mᵀ · dYᵀ)ᵀ``."""
 
@@ -171,11 +178,8 @@ class IPMSampler(nn.Module):
         """The sampling matrix and its transpose as sparse CSR tensors (views of the buffers)."""
         cells = self.planes * self.bev_shape[0] * self.bev_shape[1]
         taps = self.cameras * self.feature_shape[0] * self.feature_shape[1]
-        with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", message="Sparse CSR tensor support is in beta")
-            m = torch.sparse_csr_tensor(self.m_crow, self.m_col, self.m_val, (cells, taps), check_invariants=False)
-            mt = torch.sparse_csr_tensor(self.mt_crow, self.mt_col, self.mt_val, (taps, cells), check_invariants=False)
-        return m, mt
+        return (csr_tensor(self.m_crow, self.m_col, self.m_val, (cells, taps)),
+                csr_tensor(self.mt_crow, self.mt_col, self.mt_val, (taps, cells)))
 
     def forward(self, features: Tensor) -> Tensor:
         """``(B, C, F, h, w)`` camera features -> ``(B, F · Z, H_bev, W_bev)`` BEV features (``Z`` planes; feature

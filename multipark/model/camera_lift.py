@@ -19,8 +19,6 @@ Shapes: backbone features ``(B, C, F, h, w)`` in, ``features`` ``(B, L, H, W)`` 
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 import scipy.sparse as sp
 import torch
@@ -28,10 +26,9 @@ from torch import Tensor, nn
 
 from multipark.bev.config import BEVConfig
 from multipark.bev.grid import Grid
-from multipark.camera.depth import DepthBins, feature_rays
-from multipark.camera.depth import feature_shape as rays_shape
+from multipark.camera.depth import DepthBins, feature_rays, feature_shape
 from multipark.camera.rig import Rig
-from multipark.model.camera_ipm import _csr_buffers, _SparseRows
+from multipark.model.camera_ipm import _csr_buffers, _SparseRows, csr_tensor
 
 Z_RANGE = (-0.25, 2.5)  # [m] heights of the bin points kept: the floor up to above a van's roof
 
@@ -63,28 +60,23 @@ class DepthLift(nn.Module):
     Args:
         rig: the camera rig (cameras of one image size).
         bev: the model's BEV extent.
-        stride: the backbone's output stride (feature cell ``(i, j)`` on pixel ``(stride·j, stride·i)``).
-        feature_shape: the backbone's output ``(h, w)``.
+        stride: the backbone's output stride (feature cell ``(i, j)`` on pixel ``(stride·j, stride·i)``: the
+            feature maps it reads are ``ceil(H / stride)`` x ``ceil(W / stride)`` cells of the rig's images).
         in_features: ``F``, the backbone's channels.
         context: ``L``, the channels placed on the BEV grid.
         bins: the depth bins.
     """
 
-    def __init__(self, rig: Rig, bev: BEVConfig, stride: int, feature_shape: tuple[int, int], in_features: int,
-                 context: int, bins: DepthBins) -> None:
+    def __init__(self, rig: Rig, bev: BEVConfig, stride: int, in_features: int, context: int, bins: DepthBins) -> None:
         super().__init__()
         self.bins = bins
         self.context = context
         self.n_cameras = len(rig.cameras)
-        self.feature_shape = tuple(feature_shape)
+        self.feature_shape = feature_shape(*rig.cameras[0].shape, stride)
         self.bev_shape = tuple(bev.shape)
         self.head = nn.Sequential(nn.Conv2d(in_features, in_features, 3, padding=1, bias=False),
                                   nn.GroupNorm(8 if in_features % 8 == 0 else 1, in_features), nn.SiLU(),
                                   nn.Conv2d(in_features, bins.classes + context, 1))
-        rays = rays_shape(*rig.cameras[0].shape, stride)
-        if rays != self.feature_shape:
-            raise ValueError(f"feature maps of {self.feature_shape} cells do not match the rig's {rig.cameras[0].shape} "
-                             f"images at stride {stride} ({rays} cells)")
         source, cell = splat_geometry(rig, bev, stride, bins)
         matrix = sp.coo_matrix((np.ones(len(cell), dtype=np.float32), (cell, np.arange(len(cell)))),
                                shape=(self.bev_shape[0] * self.bev_shape[1], len(cell))).tocsr()
@@ -104,11 +96,8 @@ class DepthLift(nn.Module):
     def _matrices(self) -> tuple[Tensor, Tensor]:
         """The splat (BEV cells x points) and its transpose as sparse CSR tensors (views of the buffers)."""
         k, cells = self.points, self.bev_shape[0] * self.bev_shape[1]
-        with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", message="Sparse CSR tensor support is in beta")
-            m = torch.sparse_csr_tensor(self.crow, self.col, self.val, (cells, k), check_invariants=False)
-            mt = torch.sparse_csr_tensor(self.crow_t, self.col_t, self.val_t, (k, cells), check_invariants=False)
-        return m, mt
+        return (csr_tensor(self.crow, self.col, self.val, (cells, k)),
+                csr_tensor(self.crow_t, self.col_t, self.val_t, (k, cells)))
 
     def forward(self, features: Tensor) -> dict[str, Tensor]:
         """``(B, C, F, h, w)`` -> ``features`` ``(B, L, H, W)``, ``depth_logits`` ``(B, C, N + 1, h, w)``."""

@@ -148,7 +148,7 @@ class ModelConfig:
         if len(self.camera_depth_range) != 2:
             raise ValueError(f"camera_depth_range must be [near, far], got {list(self.camera_depth_range)}")
         near, far = self.camera_depth_range
-        return DepthBins(near=near, far=far, count=max(self.camera_depth_bins, 1))
+        return DepthBins(near=near, far=far, count=self.camera_depth_bins)
 
     @property
     def depth_lift(self) -> bool:

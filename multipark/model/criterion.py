@@ -77,7 +77,7 @@ def kind_weights(kinds: Tensor, weight: float) -> Tensor:
     from multipark.dataset.obstacle_kinds import CAR, FREE
 
     other = (kinds != FREE) & (kinds != CAR)
-    return torch.where(other, torch.full_like(kinds, weight, dtype=torch.float32), torch.ones_like(kinds, dtype=torch.float32))
+    return 1.0 + (weight - 1.0) * other.float()
 
 
 def grown_outline(outline, margin: float) -> np.ndarray:
