@@ -279,7 +279,7 @@ def test_packaged_spec_resolves_and_shares_identical_runs():
     assert {camera_settings(r.config) for r in owners - raster} == {camera_settings(camera)}
     assert all(runs[r.init_from_run].config.model.kind == r.config.model.kind and
                not runs[r.init_from_run].config.model.camera_mode for r in owners - raster if r.init_from_run)
-    assert runs["multipark_cam"].from_run == "runs/multipark_camera"
+    assert runs["multipark_cam"].from_run == "multipark/assets/multipark_camera.pt"
     assert runs["parkinge2e"].config.stage2_steps == 0 and runs["multipark"].config.stage2_steps > 0
     assert runs["multipark_no_argmax"].config.stage2_steps == 0
     assert set(spec.tables) == {"I", "Ic", "II", "III", "IV", "V"}
@@ -292,10 +292,17 @@ def test_packaged_spec_resolves_and_shares_identical_runs():
         assert shares_stage1(runs["multipark"].config, runs[name].config), name
     assert not shares_stage1(runs["multipark"].config, runs["multipark_no_argmax"].config)
     assert not shares_stage1(runs["multipark"].config, runs["multipark_cam"].config)
-    # every run trains with the shipped recipe, and `multipark` is the shipped checkpoint's run, taken from its folder
+    # every run trains with the shipped recipe, and `multipark` (`multipark_cam`) is the shipped checkpoint's run:
+    # the shipped weights stand for it, as they were trained from its very effective config
+    from multipark.benchmark.adopt import adoption_problem
     from multipark.benchmark.runs import same_config
     shipped = load_config(resolve_config("multipark_cpu"))
-    assert same_config(shipped.to_dict(), runs["multipark"].config) and runs["multipark"].from_run == "runs/multipark"
+    assert same_config(shipped.to_dict(), runs["multipark"].config)
+    assert runs["multipark"].from_run == "multipark/assets/multipark_default.pt"
+    repo = Path(__file__).resolve().parents[1]
+    for name in ("multipark", "multipark_cam"):
+        assert adoption_problem(runs[name], repo / runs[name].from_run) is None, name
+    assert spec.store == "results/benchmark_cpu"
     assert {(r.config.processes, r.config.batch_size, r.config.noise.psd_drop_prob) for r in raster} == {
         (shipped.processes, shipped.batch_size, shipped.noise.psd_drop_prob)}
 
@@ -444,7 +451,16 @@ def test_a_run_takes_a_finished_folder_of_its_own_config_instead_of_training(roo
     code, stdout, err = run_cli(capsys, "benchmark", "--config", write_spec(root, bad, "bad.yaml"), "--out",
                                 root / "out2", "--train-only", "--no-progress")
     assert code == 0, err
-    assert "is not a run folder" in stdout and (root / "out2" / "runs" / "mp" / "final.pt").exists()
+    assert "is neither a run folder nor a checkpoint" in stdout and (root / "out2" / "runs" / "mp" / "final.pt").exists()
+    # a from_run naming a checkpoint of its config (the shipped one is the multipark run's): its final.pt alone
+    asset = tiny_spec(root, runs={"mp": {"base": "multipark_cpu", "from_run": str(donor / "final.pt")}},
+                      tables={"V": {"rows": {"full": "mp"}}})
+    code, stdout, err = run_cli(capsys, "benchmark", "--config", write_spec(root, asset, "asset.yaml"), "--out",
+                                root / "out4", "--train-only", "--no-progress")
+    assert code == 0, err
+    assert f"mp is the finished run {donor / 'final.pt'}" in stdout
+    assert (root / "out4" / "runs" / "mp" / "final.pt").read_bytes() == (donor / "final.pt").read_bytes()
+    assert not (root / "out4" / "runs" / "mp" / "train.csv").exists()
     # a copy killed before its final.pt, whose source then no longer stands for the run: cleaned, then trained
     from multipark.benchmark.adopt import COPIED
     folder = root / "out3" / "runs" / "mp"

@@ -6,7 +6,6 @@ the expert and MultiPark driven in this process (one worker).
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
@@ -154,14 +153,13 @@ def test_a_killed_drive_set_resumes_from_its_finished_drives(tmp_path):
     from multipark.io.drive_io import read_drives
 
     scenes = [simple_scene(f"s-{i}") for i in range(4)]
-    source = tmp_path / "scenes.json"
-    source.write_text("{}")
     path = tmp_path / "plans" / "mp" / "drives-normal.json"
-    extra = {"run": "mp", "settings": {"planner": {"top_k": 1}, "drive": {"replan": True}}}
+    extra = {"run": "mp", "settings": {"planner": {"top_k": 1}, "drive": {"replan": True}},
+             "sources": {"scenes": "aaaa", "weights": "bbbb"}}
 
     first = ScriptedDriver(fail=("s-2",))
     with pytest.raises(KeyboardInterrupt):
-        drive_set(first, scenes, path, "scripted", extra, [source], progress=False)
+        drive_set(first, scenes, path, "scripted", extra, progress=False)
     assert first.driven == ["s-0", "s-1"] and not path.exists()
     partial = partial_path(path)
     lines = partial.read_text().splitlines()
@@ -169,25 +167,24 @@ def test_a_killed_drive_set_resumes_from_its_finished_drives(tmp_path):
     partial.write_text("\n".join(lines) + '\n{"scene_id": "s-2", "ok": fal')  # a line cut by the kill
 
     again = ScriptedDriver()
-    drives = drive_set(again, scenes, path, "scripted", extra, [source], progress=False)
+    drives = drive_set(again, scenes, path, "scripted", extra, progress=False)
     assert again.driven == ["s-2", "s-3"]  # only what was not finished
     assert [d.scene_id for d in drives] == [s.id for s in scenes] and not partial.exists()
     name, read = read_drives(path)
     assert name == "scripted" and [d.scene_id for d in read] == [s.id for s in scenes]
 
-    # finished drives of other settings, or older than a source, are driven again
+    # finished drives of other settings, or made from other weights or scenes, are driven again
     for change in ("settings", "source"):
         with pytest.raises(KeyboardInterrupt):
-            drive_set(ScriptedDriver(fail=("s-1",)), scenes, path, "scripted", extra, [source], progress=False)
+            drive_set(ScriptedDriver(fail=("s-1",)), scenes, path, "scripted", extra, progress=False)
         assert len(partial.read_text().splitlines()) == 2  # s-0 finished
         other = extra
         if change == "settings":
             other = dict(extra, settings={"planner": {"top_k": 2}, "drive": {"replan": True}})
         else:
-            stamp = partial.stat().st_mtime_ns + 10**9
-            os.utime(source, ns=(stamp, stamp))
+            other = dict(extra, sources={"scenes": "aaaa", "weights": "cccc"})
         redo = ScriptedDriver()
-        drive_set(redo, scenes, path, "scripted", other, [source], progress=False)
+        drive_set(redo, scenes, path, "scripted", other, progress=False)
         assert redo.driven == [s.id for s in scenes], change
 
 

@@ -1,4 +1,4 @@
-"""A benchmark run taken from a finished run folder of the same effective config, instead of trained again.
+"""A benchmark run taken from a finished run folder (or checkpoint) of the same effective config, instead of trained again.
 
 The shipped raster checkpoint is a run of ``multipark_cpu`` (``multipark train --config multipark_cpu
 --out runs/multipark``) at the very budget, seed and settings of the benchmark's ``multipark`` run.
@@ -10,6 +10,11 @@ stage-2 ablations of Tables III and IV start their stage 2) and its logs are cop
 when the config its ``final.pt`` records trains as the run's effective config does
 (:func:`~multipark.benchmark.runs.same_config`: equal up to speed fields); otherwise the run
 trains as any other, and the reason is printed.
+
+``from_run`` may also name a checkpoint file, e.g. the shipped ``multipark/assets/multipark_default.pt``,
+which is that run's exported ``final.pt`` (its weights, config and step, without the optimizer state):
+it is copied as the run's ``final.pt``, under the same check. Such a run has no ``stage1.pt``, so
+the stage-2 ablations that would start from it train their own stage 1.
 """
 
 from __future__ import annotations
@@ -35,16 +40,20 @@ def adoption_problem(run, source: str | Path) -> str | None:
     from multipark.training.checkpoint import load_checkpoint
 
     source = Path(source)
-    if not source.is_dir():
-        return f"{source} is not a run folder"
-    if not (source / FINAL).is_file():
+    if source.is_file():
+        final = source
+    elif not source.is_dir():
+        return f"{source} is neither a run folder nor a checkpoint"
+    elif not (source / FINAL).is_file():
         return f"{source} holds no {FINAL} (the run is not finished)"
+    else:
+        final = source / FINAL
     try:
-        recorded = load_checkpoint(source / FINAL)["config"]
+        recorded = load_checkpoint(final)["config"]
     except (OSError, ValueError) as e:
-        return f"{source / FINAL} cannot be read ({' '.join(str(e).split())})"
+        return f"{final} cannot be read ({' '.join(str(e).split())})"
     if not same_config(recorded, run.config):
-        return f"{source / FINAL} was trained from another config than run {run.name!r}'s effective one"
+        return f"{final} was trained from another config than run {run.name!r}'s effective one"
     return None
 
 
@@ -90,6 +99,11 @@ def adopt_run(run, source: str | Path, folder: str | Path) -> str | None:
         return problem
     source, folder = Path(source), Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
+    if source.is_file():  # a checkpoint: the finished run's weights alone
+        write_json_atomic(folder / ADOPTED_FILE, {"source": str(source), "fingerprint": run.fingerprint,
+                                                  "copied": [FINAL]}, indent=1)
+        _copy_atomic(source, folder / FINAL)
+        return None
     for name in COPIED:
         if (source / name).is_file():
             _copy_atomic(source / name, folder / name)

@@ -9,13 +9,15 @@ with (:meth:`~multipark.benchmark.runner.Runner.planner`): the simulated car of
 Files, beside the open-loop ones (:class:`~multipark.benchmark.layout.Layout`):
 
 - ``OUT/plans/NAME/drives-SET.json``: the drive file (drive JSON v1), kept while up to date:
-  newer than the checkpoint and the scene file, for the same scenes, made with the same
-  settings (:func:`drive_settings`: the planner's and the driving's);
+  made from the current checkpoint and scene file (their digests:
+  :mod:`multipark.benchmark.provenance`), for the same scenes, with the same settings
+  (:func:`drive_settings`: the planner's and the driving's);
 - ``OUT/plans/NAME/drives-SET.json.partial.jsonl``: while a set is driven, each finished drive
   is appended (a header line with the settings, then a drive per line, as ``multipark drive``
   keeps them), so a killed benchmark loses only the drives in progress;
 - ``OUT/metrics/NAME/drives-SET.json``: their scores (:func:`~multipark.metrics.closed_loop.evaluate_drives`),
-  redone only when missing, older than the drives, or for other scenes.
+  redone only when missing, made from other sources or settings, or for other scenes (a suite
+  whose scores are up to date is not driven again even where its drive file is gone).
 """
 
 from __future__ import annotations
@@ -28,7 +30,8 @@ from pathlib import Path
 from tqdm import tqdm
 
 from multipark.benchmark.eval_sets import EvalSet
-from multipark.benchmark.layout import Layout, is_newer
+from multipark.benchmark.layout import Layout
+from multipark.benchmark.provenance import recorded_sources, sources
 from multipark.benchmark.runner import _ids, plan_settings
 from multipark.benchmark.runs import Run
 from multipark.benchmark.spec import EXPERT, BenchmarkSpec
@@ -67,28 +70,25 @@ def driven_folders(spec: BenchmarkSpec, runs: dict[str, Run]) -> list[str]:
     return list(dict.fromkeys(EXPERT if n == EXPERT else runs[n].name for n in spec.closed_loop.runs))
 
 
-def _sources(layout: Layout, run: str, es: EvalSet) -> list[Path]:
-    return [es.file] + ([] if run == EXPERT else [layout.checkpoint(run)])
-
-
 def drives_fresh(layout: Layout, spec: BenchmarkSpec, run: str, es: EvalSet) -> bool:
-    """The drive file of ``run`` on ``es`` is up to date: newer than the checkpoint and the scene file, for the
-    driven scenes, made with :func:`drive_settings`."""
-    path, sources = layout.drives(run, es.name), _sources(layout, run, es)
-    if not all(p.exists() for p in sources) or not is_newer(path, *sources):
-        return False
-    obj = read_json_record(path)
-    return (obj is not None and _ids(obj.get("drives")) == [s.id for s in driven_scenes(spec, es)]
+    """The drive file of ``run`` on ``es`` is up to date: made from the current checkpoint and scene file (their
+    digests: :mod:`multipark.benchmark.provenance`), for the driven scenes, with :func:`drive_settings`."""
+    current = sources(layout, run, es.file)
+    obj = read_json_record(layout.drives(run, es.name)) if current is not None else None
+    return (obj is not None and recorded_sources(obj) == current
+            and _ids(obj.get("drives")) == [s.id for s in driven_scenes(spec, es)]
             and (obj.get("benchmark") or {}).get("settings") == drive_settings(spec, run))
 
 
 def drive_metrics_fresh(layout: Layout, spec: BenchmarkSpec, run: str, es: EvalSet) -> bool:
-    """The closed-loop scores of ``run`` on ``es`` are up to date: fresh drives, newer than them, the same scenes."""
-    path = layout.drive_metrics(run, es.name)
-    if not (drives_fresh(layout, spec, run, es) and is_newer(path, layout.drives(run, es.name))):
-        return False
-    obj = read_json_record(path)
-    return obj is not None and _ids(obj.get("scenes")) == [s.id for s in driven_scenes(spec, es)]
+    """The closed-loop scores of ``run`` on ``es`` are up to date: they score drives made from the current
+    checkpoint and scene file with :func:`drive_settings` (their record), for the driven scenes; the drive file
+    itself need not be there any more."""
+    current = sources(layout, run, es.file)
+    obj = read_json_record(layout.drive_metrics(run, es.name)) if current is not None else None
+    return (obj is not None and recorded_sources(obj) == current
+            and _ids(obj.get("scenes")) == [s.id for s in driven_scenes(spec, es)]
+            and (obj.get("benchmark") or {}).get("settings") == drive_settings(spec, run))
 
 
 def partial_path(drives: Path) -> Path:
@@ -96,17 +96,19 @@ def partial_path(drives: Path) -> Path:
     return drives.with_name(drives.name + ".partial.jsonl")
 
 
-def finished_drives(partial: Path, settings: dict, scene_ids: Sequence[str], sources: Sequence[Path]) -> list[Drive]:
+def finished_drives(partial: Path, settings: dict, scene_ids: Sequence[str], made_from: dict | None) -> list[Drive]:
     """The drives a killed call finished: those of ``partial`` that drove ``scene_ids`` in order, up to the first
     unreadable (cut) line or another scene.
 
-    Nothing is kept when the file is missing, was made with other settings, or is older than a source.
+    Nothing is kept when the file is missing, or was made with other settings or from other sources (the
+    digests ``made_from`` of :func:`~multipark.benchmark.provenance.sources`, in its header line).
     """
-    if not partial.exists() or not is_newer(partial, *sources):
+    if not partial.exists():
         return []
     lines = partial.read_text(encoding="utf-8", errors="replace").splitlines()
     try:
-        if not lines or json.loads(lines[0]).get("settings") != settings:
+        head = json.loads(lines[0]) if lines else {}
+        if head.get("settings") != settings or head.get("sources") != made_from:
             return []
     except (ValueError, AttributeError):
         return []
@@ -123,7 +125,7 @@ def finished_drives(partial: Path, settings: dict, scene_ids: Sequence[str], sou
 
 
 def drive_set(driver: ClosedLoopDriver, scenes: Sequence[Scene], path: Path, planner_name: str, extra: dict,
-              sources: Sequence[Path], workers: int = 1, progress: bool = True, desc: str = "drive") -> list[Drive]:
+              workers: int = 1, progress: bool = True, desc: str = "drive") -> list[Drive]:
     """Drive ``scenes`` (reusing the drives a killed call finished) and write the drive file ``path``.
 
     Args:
@@ -131,8 +133,8 @@ def drive_set(driver: ClosedLoopDriver, scenes: Sequence[Scene], path: Path, pla
         scenes: the scenes to drive, in order.
         path: the drive file to write; its sidecar (:func:`partial_path`) holds the finished drives meanwhile.
         planner_name: the drive file's planner name.
-        extra: the drive file's ``benchmark`` record; its ``settings`` also stamp the sidecar.
-        sources: files the drives depend on (checkpoint, scene file): a sidecar older than one is dropped.
+        extra: the drive file's ``benchmark`` record; its ``settings`` and ``sources`` (the digests of the
+            checkpoint and the scene file) also stamp the sidecar, whose drives are kept only for the same.
         workers: scenes driven in parallel.
         progress: show a progress bar.
         desc: the bar's label.
@@ -140,11 +142,11 @@ def drive_set(driver: ClosedLoopDriver, scenes: Sequence[Scene], path: Path, pla
     Returns:
         The drives in the order of ``scenes``.
     """
-    settings = extra["settings"]
+    settings, made_from = extra["settings"], extra.get("sources")
     partial = partial_path(path)
-    done = finished_drives(partial, settings, [s.id for s in scenes], sources)
+    done = finished_drives(partial, settings, [s.id for s in scenes], made_from)
     path.parent.mkdir(parents=True, exist_ok=True)
-    header = json.dumps({"settings": settings}) + "\n"  # rewritten without a line a kill may have cut
+    header = json.dumps({"settings": settings, "sources": made_from}) + "\n"  # rewritten without a line a kill may have cut
     write_bytes_atomic(partial, (header + "".join(json.dumps(drive_to_dict(d)) + "\n" for d in done)).encode())
     bar = tqdm(total=len(scenes), initial=len(done), desc=desc, unit="scene", disable=not progress,
                dynamic_ncols=True)
@@ -181,15 +183,18 @@ def drive_and_score(layout: Layout, spec: BenchmarkSpec, run: str, sets: dict[st
     for d in SUITE_DIFFICULTIES:
         es = sets[d]
         scenes = driven_scenes(spec, es)
+        if drive_metrics_fresh(layout, spec, run, es):
+            continue
         if not drives_fresh(layout, spec, run, es):
             if built is None:
                 built = planner()
             sys.stdout.write(f"benchmark: closed loop, {run} on {es.name} ({len(scenes)} scenes)\n")
-            extra = {"run": run, "set": es.name, "scene_file": str(es.file), "settings": drive_settings(spec, run)}
+            extra = {"run": run, "set": es.name, "scene_file": str(es.file), "settings": drive_settings(spec, run),
+                     "sources": sources(layout, run, es.file)}
             if run != EXPERT:
                 extra["checkpoint"] = str(layout.checkpoint(run))
             drive_set(ClosedLoopDriver(built[0], drive_config(cl.replan)), scenes, layout.drives(run, es.name),
-                      built[1], extra, _sources(layout, run, es), workers=cl.workers, progress=progress,
+                      built[1], extra, workers=cl.workers, progress=progress,
                       desc=f"drive {run}/{es.name}")
         _score(layout, spec, run, es, scenes, progress)
 
@@ -206,6 +211,8 @@ def _score(layout: Layout, spec: BenchmarkSpec, run: str, es: EvalSet, scenes: l
         result = evaluate_drives(scenes, name, drives, progress=progress)
     except InputError as e:
         raise e.located(file=str(path)) from None
+    result["benchmark"] = {"run": run, "set": es.name, "settings": drive_settings(spec, run),
+                           "sources": sources(layout, run, es.file)}  # those of the drives (fresh)
     out = layout.drive_metrics(run, es.name)
     out.parent.mkdir(parents=True, exist_ok=True)
     write_json_atomic(out, result, indent=1)

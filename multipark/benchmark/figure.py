@@ -2,25 +2,42 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 from multipark.benchmark.eval_sets import EvalSet
 from multipark.benchmark.layout import Layout
-from multipark.benchmark.runner import plans_fresh
+from multipark.benchmark.provenance import sources
+from multipark.benchmark.runner import plan_settings, plans_fresh
 from multipark.benchmark.runs import Run
 from multipark.benchmark.spec import EXPERT, BenchmarkSpec
-from multipark.io.atomic import read_json, write_json_atomic
+from multipark.io.atomic import read_json, read_json_record, write_json_atomic
 from multipark.io.plan_io import plan_from_dict
 from multipark.plan import Plan
 
 
-def _plan_of(layout: Layout, spec: BenchmarkSpec, run: str, es: EvalSet, scene_id: str) -> Plan | None:
-    """The up-to-date plan of ``run`` for one scene of ``es`` (``None`` when there is none yet)."""
-    if not plans_fresh(layout, spec, run, es):
+def figure_plans(layout: Layout) -> Path:
+    """The figure's plans, kept with their sources, so it can be redrawn where the plan files are gone."""
+    return layout.figure().with_name("plans.json")
+
+
+def _plan_of(layout: Layout, spec: BenchmarkSpec, run: str, es: EvalSet, scene_id: str, kept: dict) -> Plan | None:
+    """The up-to-date plan of ``run`` for one scene of ``es`` (``None`` when there is none yet): from the plan
+    file when it is up to date (and then also kept in ``kept``), else from ``kept`` when that entry was made
+    from the current sources with the spec's settings."""
+    key = f"{run}/{es.name}"
+    if plans_fresh(layout, spec, run, es):
+        for p in read_json(layout.plans(run, es.name))["plans"]:
+            if p["scene_id"] == scene_id:
+                plan = plan_from_dict(p)
+                kept[key] = {"scene_id": scene_id, "sources": sources(layout, run, es.file),
+                             "settings": plan_settings(spec, run), "plan": plan.to_dict()}
+                return plan
         return None
-    for p in read_json(layout.plans(run, es.name))["plans"]:
-        if p["scene_id"] == scene_id:
-            return plan_from_dict(p)
+    entry = kept.get(key)
+    if (isinstance(entry, dict) and entry.get("scene_id") == scene_id and entry.get("settings") == plan_settings(spec, run)
+            and entry.get("sources") is not None and entry.get("sources") == sources(layout, run, es.file)):
+        return plan_from_dict(entry["plan"])
     return None
 
 
@@ -40,24 +57,32 @@ def draw_methods(layout: Layout, spec: BenchmarkSpec, runs: dict[str, Run], sets
 
     The scene drawn is ``spec.figure.index`` of each set. A method without an up-to-date plan is
     drawn as the bare scene, titled "pending". The picture is redrawn only when what it shows
-    changed (its cells are kept beside it in ``methods.json``). Returns the path, or ``None``
-    when no test set holds that scene.
+    changed (its cells are kept beside it in ``methods.json``), and the plans it draws are kept in
+    ``plans.json`` (:func:`figure_plans`), so that it can be drawn again from the results kept in
+    the repository, without the plan files. Returns the path, or ``None`` when no test set holds
+    that scene.
     """
     index, rows = spec.figure.index, spec.tables["I"].rows
     columns = [(es, es.scenes[index]) for es in sets.values() if index < len(es.scenes)]
     if not columns:
         return None
     scenes, plans, titles, cells = [], [], [], []
+    kept_path = figure_plans(layout)
+    kept = (read_json_record(kept_path) or {}) if kept_path.exists() else {}
+    before = json.dumps(kept, sort_keys=True)
     for label, name in rows.items():
         folder = name if name == EXPERT else runs[name].name
         for es, scene in columns:
-            plan = _plan_of(layout, spec, folder, es, scene.id)
+            plan = _plan_of(layout, spec, folder, es, scene.id, kept)
             state = "pending" if plan is None else _outcome(layout, folder, es, scene.id)
             scenes.append(scene)
             plans.append(plan)
             titles.append(f"{label} · {es.name}" + (f" · {state}" if state else ""))
-            stamp = layout.plans(folder, es.name).stat().st_mtime_ns if plan is not None else None
+            stamp = sources(layout, folder, es.file) if plan is not None else None
             cells.append([label, folder, es.name, scene.id, stamp, state])
+    if json.dumps(kept, sort_keys=True) != before:
+        kept_path.parent.mkdir(parents=True, exist_ok=True)
+        write_json_atomic(kept_path, kept)
     path = layout.figure()
     record = path.with_suffix(".json")
     if path.exists() and record.exists() and read_json(record) == {"cells": cells}:

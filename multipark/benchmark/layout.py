@@ -8,8 +8,13 @@
     OUT/metrics/NAME/drives-SET.json  their closed-loop scores (multipark evaluate's JSON on drives)
     OUT/timing/table_II.json   Table II's measurements
     OUT/tables/table_N.md, .csv
-    OUT/figures/methods.png    the figure (methods.json: what it shows, to redraw it only on change)
+    OUT/figures/methods.png    the figure (methods.json: what it shows, to redraw it only on change;
+                               plans.json: the plans it draws)
     OUT/results.md
+
+Whether a file is up to date is decided by the digests of its sources that it records
+(:mod:`multipark.benchmark.provenance`); the spec's ``store`` keeps a copy of the finished runs and
+the scores in the repository (:mod:`multipark.benchmark.store`).
 """
 
 from __future__ import annotations
@@ -57,10 +62,3 @@ class Layout:
     def results(self) -> Path:
         return self.root / "results.md"
 
-
-def is_newer(path: Path, *sources: Path) -> bool:
-    """``path`` exists and was written no earlier than every existing file of ``sources``."""
-    if not path.exists():
-        return False
-    t = path.stat().st_mtime_ns
-    return all(t >= s.stat().st_mtime_ns for s in sources if s.exists())

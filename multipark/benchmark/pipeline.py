@@ -16,12 +16,13 @@ from pathlib import Path
 from multipark.benchmark.closed_loop import ClosedLoopStore, driven_folders
 from multipark.benchmark.closed_loop_report import closed_loop_section
 from multipark.benchmark.eval_sets import EvalSet, load_eval_sets
-from multipark.benchmark.figure import draw_methods
+from multipark.benchmark.figure import draw_methods, figure_plans
 from multipark.benchmark.layout import Layout
 from multipark.benchmark.report import DataFacts, render
 from multipark.benchmark.runner import Runner
 from multipark.benchmark.runs import Run, check_run_folder, resolve_runs
 from multipark.benchmark.spec import COMPARISON_TABLES, EXPERT, TABLE_IDS, BenchmarkSpec
+from multipark.benchmark.store import Store, report
 from multipark.benchmark.tables import MetricStore, Table, build_tables
 from multipark.benchmark.timing import measure, timing_fresh
 from multipark.dataset.splits import SUITE_DIFFICULTIES
@@ -99,6 +100,9 @@ class Benchmark:
         self.sets: dict[str, EvalSet] = {}
         self.notes: list[str] = []
         self.facts = DataFacts()
+        self.store = Store(spec.store, self.layout) if spec.store else None
+        if self.store is not None:  # what earlier calls, on any machine, finished
+            report(self.store.restore(self.all_runs()))
         for run in self.all_runs():  # before any work: no table may show a run trained from another config
             check_run_folder(run, self.layout.run_dir(run.name))
 
@@ -119,6 +123,7 @@ class Benchmark:
     def run(self) -> dict[str, Table]:
         """Do the call's work; returns every table of the spec as it stands (none with ``evaluate=False``)."""
         o = self.options
+        self.keep_runs()  # runs an earlier call finished (or killed before it stored them)
         if o.evaluate:
             self.sets, self.notes = load_eval_sets(self.spec)
             if self.expert:
@@ -132,16 +137,59 @@ class Benchmark:
                              f"{run.config.stage1_steps} + {run.config.stage2_steps} steps\n")
             if o.train:
                 self.runner.train(run, others=self.all_runs())
+                self.keep_runs()
             if o.evaluate and self.layout.checkpoint(run.name).exists():
                 self.runner.evaluate_run(run, self.sets)
                 if run.name in self.drive:
                     self.runner.drive(run.name, self.sets)
                 tables = self.write_outputs(figure=False)
+                self.keep_outputs()
             elif o.evaluate:
                 sys.stdout.write(f"benchmark: {run.name} is not trained yet; its cells stay pending\n")
         if o.evaluate:
             tables = self.write_outputs(figure=True)
+            self.keep_outputs()
         return tables
+
+    # ------------------------------------------------------------------ the store
+    def keep_runs(self) -> None:
+        """Store every finished run folder (with its ``stage1.pt`` where another run shares its stage 1)."""
+        if self.store is None:
+            return
+        from multipark.training.stage1_share import shares_stage1
+
+        runs = self.all_runs()
+        for run in runs:
+            shared = any(o is not run and shares_stage1(run.config, o.config) for o in runs)
+            if self.store.keep_run(run, stage1=shared):
+                sys.stdout.write(f"benchmark: {run.name} kept in {self.store.root}\n")
+
+    def keep_outputs(self) -> None:
+        """Store every up-to-date score, the closed-loop scores, the timing and the figure's plans."""
+        if self.store is None or not self.sets:
+            return
+        from multipark.benchmark.closed_loop import drive_metrics_fresh
+        from multipark.benchmark.runner import metrics_fresh
+        from multipark.benchmark.timing import timing_fresh
+
+        folders = [EXPERT, *(r.name for r in self.all_runs())]
+        for folder in folders:
+            for es in self.sets.values():
+                if metrics_fresh(self.layout, self.spec, folder, es):
+                    self.store.keep_output(self.layout.metrics(folder, es.name))
+                if (self.closed_loop and es.name in SUITE_DIFFICULTIES
+                        and drive_metrics_fresh(self.layout, self.spec, folder, es)):
+                    self.store.keep_output(self.layout.drive_metrics(folder, es.name))
+        if "II" in self.spec.tables and self.layout.timing().exists():
+            rows = self.spec.tables["II"].rows
+            ckpts = {self.runs[n].name: self.layout.checkpoint(self.runs[n].name) for n in rows.values()}
+            n = self.spec.timing.scenes
+            scenes = [s for d in SUITE_DIFFICULTIES for s in self.sets[d].scenes[:n]]
+            if timing_fresh(self.layout.timing(), self.spec, ckpts, scenes):
+                self.store.keep_output(self.layout.timing())
+        plans = figure_plans(self.layout)
+        if plans.exists():
+            self.store.keep_output(plans)
 
     # ------------------------------------------------------------------ timing
     def timing(self) -> tuple[dict | None, list[str]]:

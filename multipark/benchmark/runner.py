@@ -11,9 +11,11 @@
   A run that differs from an earlier one in stage-2 fields only (the ablations of Tables III and IV)
   starts its stage 2 from that run's ``stage1.pt`` instead of training the same stage 1 again
   (:mod:`multipark.training.stage1_share`; its folder records the source in ``stage1_source.json``).
-- Plans (``OUT/plans/NAME/SET.json``) are redone only when missing, older than the checkpoint
-  or the scene file, or made for other scenes; scores (``OUT/metrics/NAME/SET.json``) only when
-  missing, older than their plans, or for other scenes. Every file is written atomically.
+- Plans (``OUT/plans/NAME/SET.json``) and scores (``OUT/metrics/NAME/SET.json``) are redone only
+  when missing, made from another checkpoint or scene file (the digests each file records:
+  :mod:`multipark.benchmark.provenance`), for other scenes or with other planner settings; a set
+  whose scores are up to date is not planned again even where its plan file is gone. Every file
+  is written atomically.
 - Closed loop (:mod:`multipark.benchmark.closed_loop`): the runs of ``closed_loop.runs`` drive
   with the very planner their plans are made with (:meth:`Runner.planner`).
 """
@@ -27,7 +29,8 @@ from pathlib import Path
 import torch
 
 from multipark.benchmark.eval_sets import EvalSet
-from multipark.benchmark.layout import Layout, is_newer
+from multipark.benchmark.layout import Layout
+from multipark.benchmark.provenance import recorded_sources, sources
 from multipark.benchmark.runs import Run, check_run_folder, run_folder_record
 from multipark.benchmark.spec import EXPERT, BenchmarkSpec
 from multipark.io.atomic import check_folder_writable, read_json_record, write_json_atomic
@@ -61,24 +64,22 @@ def _ids(rows) -> list | None:
 
 
 def plans_fresh(layout: Layout, spec: BenchmarkSpec, run: str, es: EvalSet) -> bool:
-    """The plan file of ``run`` on ``es`` is up to date: newer than the checkpoint and the scene file, for the
-    same scenes, made with the spec's planner settings."""
-    path = layout.plans(run, es.name)
-    sources = [es.file] + ([] if run == EXPERT else [layout.checkpoint(run)])
-    if not all(p.exists() for p in sources) or not is_newer(path, *sources):
-        return False
-    obj = read_json_record(path)
-    return (obj is not None and _ids(obj.get("plans")) == [s.id for s in es.scenes]
+    """The plan file of ``run`` on ``es`` is up to date: made from the current checkpoint and scene file (their
+    digests, :mod:`multipark.benchmark.provenance`), for the same scenes, with the spec's planner settings."""
+    current = sources(layout, run, es.file)
+    obj = read_json_record(layout.plans(run, es.name)) if current is not None else None
+    return (obj is not None and recorded_sources(obj) == current and _ids(obj.get("plans")) == [s.id for s in es.scenes]
             and (obj.get("benchmark") or {}).get("settings") == plan_settings(spec, run))
 
 
 def metrics_fresh(layout: Layout, spec: BenchmarkSpec, run: str, es: EvalSet) -> bool:
-    """The metrics file of ``run`` on ``es`` is up to date: fresh plans, newer than them, the same scenes."""
-    path = layout.metrics(run, es.name)
-    if not (plans_fresh(layout, spec, run, es) and is_newer(path, layout.plans(run, es.name))):
-        return False
-    obj = read_json_record(path)
-    return obj is not None and _ids(obj.get("scenes")) == [s.id for s in es.scenes]
+    """The metrics file of ``run`` on ``es`` is up to date: it scores plans made from the current checkpoint and
+    scene file with the spec's planner settings (its record), for the same scenes. The plan file itself need not
+    be there any more (the results kept in the repository hold the scores, not the plans)."""
+    current = sources(layout, run, es.file)
+    obj = read_json_record(layout.metrics(run, es.name)) if current is not None else None
+    return (obj is not None and recorded_sources(obj) == current and _ids(obj.get("scenes")) == [s.id for s in es.scenes]
+            and (obj.get("benchmark") or {}).get("settings") == plan_settings(spec, run))
 
 
 def make_planner(spec: BenchmarkSpec, checkpoint: Path, **changes):
@@ -250,6 +251,8 @@ class Runner:
         """Plan (when stale) and score (when stale) ``run``'s checkpoint on every test set."""
         ckpt = self.layout.checkpoint(run.name)
         for es in sets.values():
+            if metrics_fresh(self.layout, self.spec, run.name, es):
+                continue
             if not plans_fresh(self.layout, self.spec, run.name, es):
                 planner = self.planner(run.name)
                 plans = plan_scenes(planner, es.scenes, progress=self.progress, desc=f"plan {run.name}/{es.name}")
@@ -260,6 +263,8 @@ class Runner:
     def evaluate_expert(self, sets: dict[str, EvalSet]) -> None:
         """Plan (when stale) and score (when stale) the expert on every test set."""
         for es in sets.values():
+            if metrics_fresh(self.layout, self.spec, EXPERT, es):
+                continue
             if not plans_fresh(self.layout, self.spec, EXPERT, es):
                 sys.stdout.write(f"benchmark: expert on {es.name} ({len(es.scenes)} scenes)\n")
                 plans = plan_scenes(self.planner(EXPERT), es.scenes, workers=self.spec.expert.workers,
@@ -286,7 +291,8 @@ class Runner:
         path.parent.mkdir(parents=True, exist_ok=True)
         write_plans(path, PlanFile(planner=planner, plans=plans,
                                    extra={"benchmark": {"run": run, "set": es.name, "scene_file": str(es.file),
-                                                        "settings": plan_settings(self.spec, run), **extra}}))
+                                                        "settings": plan_settings(self.spec, run),
+                                                        "sources": sources(self.layout, run, es.file), **extra}}))
 
     def _score(self, run: str, es: EvalSet) -> None:
         from multipark.io.plan_io import read_plans
@@ -299,6 +305,8 @@ class Runner:
             result = evaluate(es.scenes, read_plans(plans), progress=self.progress)
         except InputError as e:
             raise e.located(file=str(plans)) from None
+        result["benchmark"] = {"run": run, "set": es.name, "settings": plan_settings(self.spec, run),
+                               "sources": sources(self.layout, run, es.file)}  # those of the plans (fresh)
         path = self.layout.metrics(run, es.name)
         path.parent.mkdir(parents=True, exist_ok=True)
         write_json_atomic(path, result, indent=1)

@@ -155,9 +155,9 @@ class RunSpec:
 
     base: str  # training YAML or packaged config name (multipark_cpu)
     overrides: dict = field(default_factory=dict)  # dotted keys -> values, applied after the budget
-    # a finished run folder trained from this very effective config (the shipped checkpoint's run, trained by
-    # `multipark train --config multipark_cpu --out runs/multipark`; relative to the working directory, as
-    # every path of the spec): taken instead of training it again
+    # a finished run folder, or a checkpoint, trained from this very effective config (the shipped checkpoint,
+    # multipark/assets/multipark_default.pt, is the final weights of `multipark train --config multipark_cpu`;
+    # relative to the working directory, as every path of the spec): taken instead of training it again
     from_run: str | None = None
     # another run of this spec whose trained weights start this one (a warm start: the training config's
     # init_from set to that run's final.pt; a camera-mode run from its method's raster run); trained first
@@ -202,11 +202,15 @@ class BenchmarkSpec:
     # a hand-written Markdown file on where and why the tables differ from the paper's, included in results.md
     # (relative to the working directory; multipark/benchmark/discussion.py); None: no such section
     discussion: str | None = None
+    # a folder, kept in the repository, holding what each finished run and score was (the weights, the logs, the
+    # per-scene scores, the timing), restored into OUT by the next call on any machine
+    # (multipark/benchmark/store.py); None: none
+    store: str | None = None
 
 
 _SECTIONS = {"budget": Budget, "suites": SuiteSpec, "dlp": DLPSpec, "planner": PlannerSpec, "expert": ExpertSpec,
              "timing": TimingSpec, "figure": FigureSpec}
-_TOP = set(_SECTIONS) | {"seed", "common", "runs", "tables", "closed_loop", "discussion"}
+_TOP = set(_SECTIONS) | {"seed", "common", "runs", "tables", "closed_loop", "discussion", "store"}
 
 
 def _build(cls, values, where: str):
@@ -350,7 +354,10 @@ def load_spec(path: str | Path) -> BenchmarkSpec:
         discussion = data.get("discussion")
         if discussion is not None and (not isinstance(discussion, str) or not discussion.strip()):
             raise InputError(f"expected the path of a Markdown file, got {discussion!r}", field="discussion")
+        store = data.get("store")
+        if store is not None and (not isinstance(store, str) or not store.strip()):
+            raise InputError(f"expected the path of a folder, got {store!r}", field="store")
     except InputError as e:
         raise e.located(file=str(path)) from None
     return BenchmarkSpec(path=str(path), seed=seed, common=common, runs=runs, tables=tables, closed_loop=closed_loop,
-                         discussion=discussion, **sections)
+                         discussion=discussion, store=store, **sections)

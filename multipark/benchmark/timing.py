@@ -11,8 +11,9 @@ whole ``plan`` (rasterise, network and everything after it) and the network alon
   network's best chain kept (``selection: score``, ``max_candidates`` 1), so MultiPark decodes
   its two chains, one per first gear, as OnlyReg does, and returns the better one.
 
-The measurements are kept in ``OUT/timing/table_II.json`` and redone only when a checkpoint is
-newer than them, or the models, the scenes or the planner settings changed.
+The measurements are kept in ``OUT/timing/table_II.json`` and redone only when a checkpoint's
+weights (their digest: :mod:`multipark.benchmark.provenance`), the models, the scenes or the
+planner settings changed.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from pathlib import Path
 import torch
 from tqdm import tqdm
 
-from multipark.benchmark.layout import is_newer
+from multipark.benchmark.provenance import weights_digest
 from multipark.benchmark.runner import make_planner, plan_settings
 from multipark.benchmark.spec import BenchmarkSpec
 from multipark.io.atomic import read_json_record, write_json_atomic
@@ -63,11 +64,12 @@ def _settings(spec: BenchmarkSpec) -> dict:
 
 
 def timing_fresh(path: Path, spec: BenchmarkSpec, checkpoints: dict[str, Path], scenes: list[Scene]) -> bool:
-    """The stored measurements cover these models, scenes and settings and are newer than every checkpoint."""
-    if not is_newer(path, *checkpoints.values()):
-        return False
+    """The stored measurements cover these models (their weights' digests), scenes and settings."""
     old = read_json_record(path)
+    if not all(p.exists() for p in checkpoints.values()):
+        return False
     return (old is not None and sorted(old.get("results", {})) == sorted(checkpoints)
+            and old.get("weights") == {k: weights_digest(v) for k, v in checkpoints.items()}
             and old.get("scenes") == [s.id for s in scenes] and old.get("settings") == _settings(spec))
 
 
@@ -85,7 +87,8 @@ def measure(path: Path, spec: BenchmarkSpec, checkpoints: dict[str, Path], scene
     finally:
         torch.set_num_threads(threads)
     record = {"settings": _settings(spec), "scenes": [s.id for s in scenes],
-              "checkpoints": {k: str(v) for k, v in checkpoints.items()}, "results": results}
+              "checkpoints": {k: str(v) for k, v in checkpoints.items()},
+              "weights": {k: weights_digest(v) for k, v in checkpoints.items()}, "results": results}
     path.parent.mkdir(parents=True, exist_ok=True)
     write_json_atomic(path, record, indent=1)
     return record

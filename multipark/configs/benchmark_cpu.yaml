@@ -1,6 +1,8 @@
 # The paper's Tables I–V on our data, on a 2-core CPU (every field: multipark/benchmark/spec.py).
 #   multipark benchmark --config benchmark_cpu --out runs/benchmark [--docs docs/results.md]
 # Resumable: run the same command again after a kill; finished runs, plans and scores are kept.
+# Kept in the repository (store, below): each finished run's weights and logs and every score, restored into
+# a new OUT by the next call, on any machine, so that the spec's many hours of training add up run by run.
 #
 # Budget: every raster run takes the same number of optimizer steps (the camera runs of Table Ic take
 # the camera checkpoint's: see there). A run whose method has a stage 2
@@ -63,12 +65,19 @@ closed_loop:
 # the tables it was written for have changed since (multipark/benchmark/discussion.py)
 discussion: docs/results_discussion.md
 
+# the finished runs (weights without optimizer state, logs) and the per-scene scores, kept in the repository and
+# restored into OUT where it lacks them; a score counts when the weights and scenes it was made from are the
+# current ones (their digests: multipark/benchmark/provenance.py, multipark/benchmark/store.py)
+store: results/benchmark_cpu
+
 # Each run: a base config and field overrides (dotted keys). Runs with identical effective configs
 # are trained once (here multipark_no_occ is goalstatus: MultiPark without the OCC input).
 runs:
-  # the shipped checkpoint's run (multipark train --config multipark_cpu --out runs/multipark): taken, not
-  # trained again, when its final.pt records this very config; its stage1.pt starts the stage-2 ablations
-  multipark: {base: multipark_cpu, from_run: runs/multipark}
+  # the shipped checkpoint is this run's final weights (multipark train --config multipark_cpu --out
+  # runs/multipark --export ...): taken, not trained again, as it records this very config. It holds no stage1.pt,
+  # so the stage-2 ablations of Tables III and IV train their own stage 1 unless `from_run: runs/multipark`
+  # names a run folder of this config that has one (multipark/benchmark/adopt.py)
+  multipark: {base: multipark_cpu, from_run: multipark/assets/multipark_default.pt}
   parkinge2e: {base: parkinge2e_cpu}
   transparking: {base: transparking_cpu}
   transfuser: {base: transfuser_cpu}
@@ -99,7 +108,7 @@ runs:
   # step here, 40300 would take about 9 hours a run). MultiPark's camera run is the shipped camera
   # checkpoint's own run (started from the shipped raster weights, which are the `multipark` run's); each
   # other method's camera run starts from its own raster run's weights (init_from_run, trained first).
-  multipark_cam: {base: multipark_camera, from_run: runs/multipark_camera,
+  multipark_cam: {base: multipark_camera, from_run: multipark/assets/multipark_camera.pt,
                   overrides: {stage1_steps: 8500, stage2_steps: 0}}
   parkinge2e_cam: {base: parkinge2e_cpu, init_from_run: parkinge2e, overrides: &camera {
       model.input_mode: camera, model.camera_rig: default, model.camera_backbone: mbconv,
