@@ -80,3 +80,40 @@ def test_a_stored_run_of_another_config_is_not_restored(root, capsys):  # noqa: 
     assert code == 0, err
     assert "was trained from another effective config" in stdout and "not restored" in stdout
     assert torch.load(root / "new" / "runs" / "onlyreg" / "final.pt", weights_only=True)["step"] == 6  # its own
+
+
+def test_an_unfinished_run_kept_with_store_only_resumes_on_another_machine(root, capsys):  # noqa: F811
+    import csv
+
+    store = root / "store"
+    spec = tiny_spec(root, store=str(store))
+    spec["runs"] = {"onlyreg": spec["runs"]["onlyreg"]}
+    spec["tables"] = {"I": {"rows": {"OnlyReg": "onlyreg"}}}
+    paused = dict(spec, common={**spec["common"], "stop_at_step": 2})
+    code, _, err = run_cli(capsys, "benchmark", "--config", write_spec(root, paused, "paused.yaml"), "--out",
+                           root / "out", "--train-only", "--no-progress")
+    assert code == 0, err
+    assert not (store / "runs" / "onlyreg").exists()  # unfinished runs are stored only when asked
+    code, stdout, err = run_cli(capsys, "benchmark", "--config", write_spec(root, paused, "paused.yaml"), "--out",
+                                root / "out", "--store-only", "--no-progress")
+    assert code == 0, err
+    assert "onlyreg kept in" in stdout and "unfinished" in stdout
+    assert (store / "runs" / "onlyreg" / "last.pt").is_file() and not (store / "runs" / "onlyreg" / "weights.pt").exists()
+
+    code, stdout, err = run_cli(capsys, "benchmark", "--config", write_spec(root, spec), "--out", root / "new",
+                                "--train-only", "--no-progress")
+    assert code == 0, err
+    assert "unfinished run restored" in stdout
+    with (root / "new" / "runs" / "onlyreg" / "train.csv").open() as f:
+        assert [int(r["step"]) for r in csv.DictReader(f)] == [1, 2, 3, 4, 5]  # steps 1-2 resumed, not redone
+    assert (store / "runs" / "onlyreg" / "weights.pt").is_file() and not (store / "runs" / "onlyreg" / "last.pt").exists()
+
+
+def test_store_only_needs_a_store(root, capsys):  # noqa: F811
+    from tests.helpers import assert_one_line_error
+
+    spec = tiny_spec(root)
+    code, out, err = run_cli(capsys, "benchmark", "--config", write_spec(root, spec), "--out", root / "out",
+                             "--store-only")
+    line = assert_one_line_error(code, err)
+    assert all(w in line for w in ("bench.yaml", "store", "--store-only")), line

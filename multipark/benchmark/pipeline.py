@@ -44,6 +44,7 @@ class Options:
     docs: Path | None = None  # also write results.md here (the figure beside it)
     progress: bool = True
     closed_loop: bool = True  # drive the spec's closed_loop runs (False: --no-closed-loop, as without the section)
+    store_only: bool = False  # only store what OUT holds, unfinished runs' last checkpoints too (--store-only)
 
 
 def check_options(spec: BenchmarkSpec, runs: dict[str, Run], options: Options) -> tuple[list[str], list[Run], bool]:
@@ -123,7 +124,9 @@ class Benchmark:
     def run(self) -> dict[str, Table]:
         """Do the call's work; returns every table of the spec as it stands (none with ``evaluate=False``)."""
         o = self.options
-        self.keep_runs()  # runs an earlier call finished (or killed before it stored them)
+        self.keep_runs(unfinished=o.store_only)  # runs an earlier call finished (or killed before it stored them)
+        if o.store_only:
+            return {}
         if o.evaluate:
             self.sets, self.notes = load_eval_sets(self.spec)
             if self.expert:
@@ -152,8 +155,9 @@ class Benchmark:
         return tables
 
     # ------------------------------------------------------------------ the store
-    def keep_runs(self) -> None:
-        """Store every finished run folder (with its ``stage1.pt`` where another run shares its stage 1)."""
+    def keep_runs(self, unfinished: bool = False) -> None:
+        """Store every finished run folder (with its ``stage1.pt`` where another run shares its stage 1), and with
+        ``unfinished`` the last checkpoint of every run that is not."""
         if self.store is None:
             return
         from multipark.training.stage1_share import shares_stage1
@@ -161,8 +165,9 @@ class Benchmark:
         runs = self.all_runs()
         for run in runs:
             shared = any(o is not run and shares_stage1(run.config, o.config) for o in runs)
-            if self.store.keep_run(run, stage1=shared):
-                sys.stdout.write(f"benchmark: {run.name} kept in {self.store.root}\n")
+            if self.store.keep_run(run, stage1=shared, unfinished=unfinished):
+                done = "" if self.layout.checkpoint(run.name).exists() else " (unfinished: its last checkpoint)"
+                sys.stdout.write(f"benchmark: {run.name} kept in {self.store.root}{done}\n")
 
     def keep_outputs(self) -> None:
         """Store every up-to-date score, the closed-loop scores, the timing and the figure's plans."""

@@ -7,6 +7,9 @@ benchmark writes there what the tables need and what later runs start from:
 
     STORE/runs/NAME/weights.pt      the finished run's weights, config and step (no optimizer state)
     STORE/runs/NAME/stage1.pt       the whole stage-1 checkpoint of a run whose stage 1 others share
+    STORE/runs/NAME/last.pt         an unfinished run's last checkpoint, only where asked (``--store-only``), so a
+                                    run longer than one machine's session resumes on the next (removed once the
+                                    run is finished and stored)
     STORE/runs/NAME/{benchmark.json, config.yaml, train.csv, val.csv, adopted_from.json, stage1_source.json}
     STORE/metrics/NAME/SET.json, STORE/metrics/NAME/drives-SET.json    the per-scene scores
     STORE/timing/table_II.json      Table II's measurements
@@ -82,7 +85,9 @@ class Store:
         lines = []
         for run in runs:
             src, dst = self.run_dir(run.name), self.layout.run_dir(run.name)
-            if not (src / WEIGHTS).is_file() or self.layout.checkpoint(run.name).exists():
+            done = (src / WEIGHTS).is_file()
+            unfinished = not done and (src / "last.pt").is_file() and not (dst / "last.pt").exists()
+            if not (done or unfinished) or self.layout.checkpoint(run.name).exists():
                 continue
             if not (src / "benchmark.json").is_file():
                 lines.append(f"store: {src} holds no benchmark.json; not restored")
@@ -96,6 +101,10 @@ class Store:
             for name in (*RUN_FILES, "stage1.pt"):
                 if (src / name).is_file():
                     _copy(src / name, dst / name)
+            if unfinished:  # it resumes from there
+                _copy(src / "last.pt", dst / "last.pt")
+                lines.append(f"store: {run.name}'s unfinished run restored from {src} (it resumes)")
+                continue
             _copy(src / WEIGHTS, self.layout.checkpoint(run.name))  # last: the run is done once it is there
             lines.append(f"store: {run.name} restored from {src}")
         restored = 0
@@ -113,20 +122,26 @@ class Store:
         return lines
 
     # ------------------------------------------------------------------ keep
-    def keep_run(self, run, stage1: bool) -> bool:
+    def keep_run(self, run, stage1: bool, unfinished: bool = False) -> bool:
         """Store a finished run of the output folder (its weights, logs and, with ``stage1``, its ``stage1.pt``);
-        whether anything was written. A run without ``final.pt`` is left alone."""
+        whether anything was written. A run without ``final.pt`` is left alone, unless ``unfinished``: then
+        its ``last.pt`` and logs are stored, to resume from."""
         final = self.layout.checkpoint(run.name)
-        if not final.exists():
-            return False
         src, dst = self.layout.run_dir(run.name), self.run_dir(run.name)
+        if not final.exists() and not (unfinished and (src / "last.pt").is_file()):
+            return False
         wrote = False
         for name in RUN_FILES:
             if (src / name).is_file():
                 wrote |= _copy(src / name, dst / name)
         if stage1 and (src / "stage1.pt").is_file():
             wrote |= _copy(src / "stage1.pt", dst / "stage1.pt")
+        if not final.exists():
+            return _copy(src / "last.pt", dst / "last.pt") or wrote
         wrote |= self._keep_weights(final, dst / WEIGHTS)
+        if (dst / "last.pt").exists():
+            (dst / "last.pt").unlink()  # finished: nothing to resume
+            wrote = True
         return wrote
 
     @staticmethod

@@ -36,6 +36,9 @@ def add_parser(sub) -> None:
     g = p.add_mutually_exclusive_group()
     g.add_argument("--train-only", action="store_true", help="only train; no plans, scores or tables")
     g.add_argument("--no-train", action="store_true", help="train nothing; plan and score the runs already trained")
+    g.add_argument("--store-only", action="store_true",
+                   help="do no work: copy into the spec's store what OUT holds (finished runs, and the last "
+                        "checkpoint of unfinished ones, so that they resume from there on another machine)")
     p.add_argument("--threads", type=positive_int,
                    help="torch threads for training (per data-parallel process) and planning (default: each "
                         "config's for training, 1 for planning; Table II always times with one thread)")
@@ -54,7 +57,8 @@ def command_line(args) -> str:
         argv += ["--tables", ",".join(args.tables)]
     if args.runs:
         argv += ["--runs", ",".join(args.runs)]
-    argv += ["--train-only"] if args.train_only else ["--no-train"] if args.no_train else []
+    argv += (["--train-only"] if args.train_only else ["--no-train"] if args.no_train
+             else ["--store-only"] if args.store_only else [])
     if args.threads:
         argv += ["--threads", str(args.threads)]
     if args.docs:
@@ -75,9 +79,14 @@ def run(args) -> int:
     if args.docs:
         check_writable(args.docs)
     options = Options(out=Path(args.out), command=command_line(args), tables=args.tables, runs=args.runs,
-                      train=not args.no_train, evaluate=not args.train_only, threads=args.threads,
+                      train=not (args.no_train or args.store_only),
+                      evaluate=not (args.train_only or args.store_only), threads=args.threads,
                       docs=Path(args.docs) if args.docs else None, progress=not args.no_progress,
-                      closed_loop=not args.no_closed_loop)
+                      closed_loop=not args.no_closed_loop, store_only=args.store_only)
+    if args.store_only and not spec.store:
+        from multipark.io.errors import InputError
+
+        raise InputError("--store-only: the spec names no store folder", file=spec.path, field="store")
     tables = run_benchmark(spec, options)
     for t in tables.values():
         state = "complete" if t.complete else f"pending ({len(t.missing)} missing: {', '.join(t.missing[:4])}" + (
