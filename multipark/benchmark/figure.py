@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 from multipark.benchmark.eval_sets import EvalSet
@@ -29,7 +30,7 @@ def _plan_of(layout: Layout, spec: BenchmarkSpec, run: str, es: EvalSet, scene_i
     if plans_fresh(layout, spec, run, es):
         for p in read_json(layout.plans(run, es.name))["plans"]:
             if p["scene_id"] == scene_id:
-                plan = plan_from_dict(p)
+                plan = replace(plan_from_dict(p), candidates=[], extra={})  # the selected path: what the figure shows
                 kept[key] = {"scene_id": scene_id, "sources": sources(layout, run, es.file),
                              "settings": plan_settings(spec, run), "plan": plan.to_dict()}
                 return plan
@@ -55,7 +56,8 @@ def _outcome(layout: Layout, run: str, es: EvalSet, scene_id: str) -> str:
 def draw_methods(layout: Layout, spec: BenchmarkSpec, runs: dict[str, Run], sets: dict[str, EvalSet]) -> Path | None:
     """Write ``OUT/figures/methods.png``: a row per method (Table I's rows), a column per test set.
 
-    The scene drawn is ``spec.figure.index`` of each set. A method without an up-to-date plan is
+    The scene drawn is ``spec.figure.index`` of each set, with each method's selected path (its
+    candidates are left out, so the kept plans stay small). A method without an up-to-date plan is
     drawn as the bare scene, titled "pending". The picture is redrawn only when what it shows
     changed (its cells are kept beside it in ``methods.json``), and the plans it draws are kept in
     ``plans.json`` (:func:`figure_plans`), so that it can be drawn again from the results kept in

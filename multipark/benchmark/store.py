@@ -5,7 +5,9 @@ more than one machine's session holds. Its output folder (``OUT``, under ``runs/
 repository; the spec's ``store`` folder is. After each run is trained, and after each score, the
 benchmark writes there what the tables need and what later runs start from:
 
-    STORE/runs/NAME/weights.pt      the finished run's weights, config and step (no optimizer state)
+    STORE/runs/NAME/weights.pt      the finished run's weights, config and step (no optimizer state); none for a
+                                    run taken from a checkpoint file (``from_run``: the shipped ones), which
+                                    the next call takes from there again
     STORE/runs/NAME/stage1.pt       the whole stage-1 checkpoint of a run whose stage 1 others share
     STORE/runs/NAME/last.pt         an unfinished run's last checkpoint, only where asked (``--store-only``), so a
                                     run longer than one machine's session resumes on the next (removed once the
@@ -48,6 +50,15 @@ OUTPUT_FILES = ("figures/plans.json",)  # of the figures folder, only the plans 
 
 def _same_bytes(a: Path, b: Path) -> bool:
     return a.exists() and b.exists() and a.stat().st_size == b.stat().st_size and a.read_bytes() == b.read_bytes()
+
+
+def _adopted_file(folder: Path) -> bool:
+    """Whether the run folder was taken from a checkpoint file (``from_run``) that still exists: the store keeps
+    no second copy of those weights, and a call takes them from there again."""
+    from multipark.benchmark.adopt import adopted_source
+
+    source = adopted_source(folder)
+    return source is not None and Path(source).is_file()
 
 
 def _copy(src: Path, dst: Path) -> bool:
@@ -138,6 +149,8 @@ class Store:
             wrote |= _copy(src / "stage1.pt", dst / "stage1.pt")
         if not final.exists():
             return _copy(src / "last.pt", dst / "last.pt") or wrote
+        if _adopted_file(src):  # its weights are a checkpoint file in the repository already (a shipped one)
+            return wrote
         wrote |= self._keep_weights(final, dst / WEIGHTS)
         if (dst / "last.pt").exists():
             (dst / "last.pt").unlink()  # finished: nothing to resume
