@@ -45,6 +45,9 @@ def test_a_new_output_folder_is_restored_from_the_store_without_planning_again(r
 
     # another machine: a new OUT, the store only; nothing is trained, planned or scored again
     fresh = root / "elsewhere"
+    stale = fresh / "metrics" / "mp" / "normal.json"  # a score of other weights there already: the stored one wins
+    stale.parent.mkdir(parents=True)
+    stale.write_text('{"benchmark": {"sources": {"scenes": "0", "weights": "0"}}, "scenes": []}')
     code, stdout, err = run_cli(capsys, "benchmark", "--config", path, "--out", fresh, "--no-progress")
     assert code == 0, err
     assert "store: mp restored" in stdout and "Table I: complete" in stdout

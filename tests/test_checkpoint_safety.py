@@ -73,6 +73,9 @@ def test_resume_refuses_another_config_and_extends_only_when_asked(tmp_path):
     _checkpoint(tmp_path, cfg, 6)
     check_resume(cfg, tmp_path)
     check_resume(TrainConfig.from_dict({**cfg.to_dict(), "num_threads": 2, "stop_at_step": 8}), tmp_path)
+    # the file that warm-started a run is read only at its start: a run restored on another machine, where that
+    # file lies elsewhere, resumes
+    check_resume(TrainConfig.from_dict({**cfg.to_dict(), "init_from": "/elsewhere/final.pt"}), tmp_path)
     for change in ({"lr": 2e-3}, {"batch_size": 8}, {"seed": 1}, {"stage2_steps": 8}):
         other = TrainConfig.from_dict({**cfg.to_dict(), **change})
         with pytest.raises(InputError, match=f"{next(iter(change))} differ"):

@@ -30,11 +30,11 @@ FINAL = "final.pt"
 
 
 def adoption_problem(run, source: str | Path) -> str | None:
-    """Why the folder ``source`` cannot stand for the benchmark run ``run`` (``None``: it can).
+    """Why ``source`` cannot stand for the benchmark run ``run`` (``None``: it can).
 
     Args:
         run: a :class:`~multipark.benchmark.runs.Run`.
-        source: a run folder written by ``multipark train``.
+        source: a run folder written by ``multipark train``, or a checkpoint file (its ``final.pt``, exported).
     """
     from multipark.benchmark.runs import same_config
     from multipark.training.checkpoint import load_checkpoint
@@ -58,7 +58,8 @@ def adoption_problem(run, source: str | Path) -> str | None:
 
 
 def adopted_source(run_dir: str | Path) -> str | None:
-    """The folder a benchmark run folder was taken from, or ``None`` (trained itself, or an unreadable record)."""
+    """The folder or checkpoint a benchmark run folder was taken from, or ``None`` (trained itself, or an
+    unreadable record)."""
     from multipark.io.atomic import read_json_record
 
     record = read_json_record(Path(run_dir) / ADOPTED_FILE)
@@ -83,7 +84,8 @@ def discard_adoption(folder: str | Path) -> None:
 
 
 def adopt_run(run, source: str | Path, folder: str | Path) -> str | None:
-    """Copy the finished run folder ``source`` into the benchmark run folder ``folder`` if it stands for ``run``.
+    """Copy the finished run folder (or checkpoint) ``source`` into the benchmark run folder ``folder`` if it stands
+    for ``run``.
 
     The logs and ``stage1.pt`` are copied first, then the record, and ``final.pt`` last, each
     atomically: a copy killed half way leaves a folder without ``final.pt``, which the next call

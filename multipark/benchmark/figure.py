@@ -22,18 +22,41 @@ def figure_plans(layout: Layout) -> Path:
     return layout.figure().with_name("plans.json")
 
 
+def _entry(layout: Layout, spec: BenchmarkSpec, run: str, es: EvalSet, plan: Plan) -> dict:
+    shown = replace(plan, candidates=[], extra={})  # the selected path: what the figure shows
+    return {"scene_id": plan.scene_id, "sources": sources(layout, run, es.file), "settings": plan_settings(spec, run),
+            "plan": shown.to_dict()}
+
+
+def keep_figure_plan(layout: Layout, spec: BenchmarkSpec, run: str, es: EvalSet, plans: list[Plan]) -> None:
+    """Keep the plan of the figure's scene of ``es`` among ``plans`` (just made from the current sources) in
+    :func:`figure_plans`, so the figure can show it once the plan file is gone."""
+    index = spec.figure.index
+    if index >= len(es.scenes):
+        return
+    plan = next((p for p in plans if p.scene_id == es.scenes[index].id), None)
+    if plan is None:
+        return
+    path = figure_plans(layout)
+    kept = (read_json_record(path) or {}) if path.exists() else {}
+    entry = _entry(layout, spec, run, es, plan)
+    if kept.get(f"{run}/{es.name}") != entry:
+        kept[f"{run}/{es.name}"] = entry
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_json_atomic(path, kept)
+
+
 def _plan_of(layout: Layout, spec: BenchmarkSpec, run: str, es: EvalSet, scene_id: str, kept: dict) -> Plan | None:
-    """The up-to-date plan of ``run`` for one scene of ``es`` (``None`` when there is none yet): from the plan
-    file when it is up to date (and then also kept in ``kept``), else from ``kept`` when that entry was made
-    from the current sources with the spec's settings."""
+    """The up-to-date plan of ``run`` for one scene of ``es`` (``None`` when there is none yet), its selected path
+    only: from the plan file when it is up to date (and then also kept in ``kept``), else from ``kept`` when that
+    entry was made from the current sources with the spec's settings."""
     key = f"{run}/{es.name}"
     if plans_fresh(layout, spec, run, es):
         for p in read_json(layout.plans(run, es.name))["plans"]:
             if p["scene_id"] == scene_id:
-                plan = replace(plan_from_dict(p), candidates=[], extra={})  # the selected path: what the figure shows
-                kept[key] = {"scene_id": scene_id, "sources": sources(layout, run, es.file),
-                             "settings": plan_settings(spec, run), "plan": plan.to_dict()}
-                return plan
+                entry = _entry(layout, spec, run, es, plan_from_dict(p))
+                kept[key] = entry
+                return plan_from_dict(entry["plan"])
         return None
     entry = kept.get(key)
     if (isinstance(entry, dict) and entry.get("scene_id") == scene_id and entry.get("settings") == plan_settings(spec, run)

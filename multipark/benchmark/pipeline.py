@@ -125,10 +125,14 @@ class Benchmark:
         """Do the call's work; returns every table of the spec as it stands (none with ``evaluate=False``)."""
         o = self.options
         self.keep_runs(unfinished=o.store_only)  # runs an earlier call finished (or killed before it stored them)
+        if o.evaluate or o.store_only:
+            self.sets, self.notes = load_eval_sets(self.spec)
+            if self.store is not None:
+                report(self.store.restore_outputs(self._current_sources))
         if o.store_only:
+            self.keep_outputs()
             return {}
         if o.evaluate:
-            self.sets, self.notes = load_eval_sets(self.spec)
             if self.expert:
                 self.runner.evaluate_expert(self.sets)
                 if EXPERT in self.drive:
@@ -160,14 +164,28 @@ class Benchmark:
         ``unfinished`` the last checkpoint of every run that is not."""
         if self.store is None:
             return
-        from multipark.training.stage1_share import shares_stage1
+        from multipark.training.stage1_share import SOURCE_FILE, shares_stage1
 
         runs = self.all_runs()
         for run in runs:
-            shared = any(o is not run and shares_stage1(run.config, o.config) for o in runs)
+            # its own stage 1 (not one taken from another run: stored once, with that run) that another run shares
+            shared = (not (self.layout.run_dir(run.name) / SOURCE_FILE).exists()
+                      and any(o is not run and shares_stage1(run.config, o.config) for o in runs))
             if self.store.keep_run(run, stage1=shared, unfinished=unfinished):
                 done = "" if self.layout.checkpoint(run.name).exists() else " (unfinished: its last checkpoint)"
                 sys.stdout.write(f"benchmark: {run.name} kept in {self.store.root}{done}\n")
+
+    def _current_sources(self, rel: Path) -> dict | None:
+        """The current sources' digests of a stored score file (``metrics/NAME/SET.json`` or
+        ``metrics/NAME/drives-SET.json``, relative to the store); ``None`` for other files or unknown sets."""
+        from multipark.benchmark.provenance import sources
+
+        parts = rel.parts
+        if len(parts) != 3 or parts[0] != "metrics":
+            return None
+        name = parts[2].removesuffix(".json").removeprefix("drives-")
+        es = self.sets.get(name)
+        return None if es is None else sources(self.layout, parts[1], es.file)
 
     def keep_outputs(self) -> None:
         """Store every up-to-date score, the closed-loop scores, the timing and the figure's plans."""

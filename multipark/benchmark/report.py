@@ -145,8 +145,9 @@ def _budget_lines(spec: BenchmarkSpec, runs: list[Run], layout: Layout) -> list[
              + ". Overrides in the spec come before the budget only where they set a step count. A run that "
              "differs from another in stage-2 settings only starts its stage 2 from that run's stage-1 state "
              "(the same steps; `multipark/training/stage1_share.py`); its `training (min)` counts its own steps. A run "
-             "whose spec names `from_run` is that finished folder where it was trained from the same effective "
-             "config (`multipark/benchmark/adopt.py`); its minutes are that run's. `batch`: the global batch (data-"
+             "whose spec names `from_run` is that finished folder (or checkpoint: the shipped ones) where it was "
+             "trained from the same effective config (`multipark/benchmark/adopt.py`); its minutes are that run's "
+             "log's (a checkpoint has none: its model card gives them). `batch`: the global batch (data-"
              "parallel processes x batch per process).", "",
              "| run | also | method | base config | overrides | stage 1 | stage 2 | batch | status | training (min) |",
              "|---|---|---|---|---|---:|---:|---:|---|---:|"]

@@ -284,6 +284,7 @@ class Runner:
         drive_and_score(self.layout, self.spec, run, sets, build, progress=self.progress)
 
     def _write_plans(self, run: str, es: EvalSet, planner: str, plans: list, extra: dict) -> None:
+        from multipark.benchmark.figure import keep_figure_plan
         from multipark.io.plan_io import write_plans
         from multipark.plan import PlanFile
 
@@ -293,6 +294,7 @@ class Runner:
                                    extra={"benchmark": {"run": run, "set": es.name, "scene_file": str(es.file),
                                                         "settings": plan_settings(self.spec, run),
                                                         "sources": sources(self.layout, run, es.file), **extra}}))
+        keep_figure_plan(self.layout, self.spec, run, es, plans)  # the figure needs it once the plans are gone
 
     def _score(self, run: str, es: EvalSet) -> None:
         from multipark.io.plan_io import read_plans

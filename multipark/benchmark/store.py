@@ -19,8 +19,11 @@ benchmark writes there what the tables need and what later runs start from:
 
 A benchmark call first restores into ``OUT`` what ``OUT`` lacks: a stored run whose recorded
 effective config is the run's current one becomes ``OUT/runs/NAME`` with ``weights.pt`` as its
-``final.pt`` (a stored run of another config is left out, with a note), and the stored scores
-and timing are copied where ``OUT`` has none. Whether a score is up to date is then decided as
+``final.pt`` (a stored run of another config is left out, with a note; a stored ``last.pt`` is
+taken where it is further along than ``OUT``'s), and the stored scores and timing are copied
+where ``OUT`` has none, or has one made from other weights or scenes than the current ones while
+the stored one was made from these (so deleting a score in ``OUT`` alone does not redo it:
+delete it in the store too). Whether a score is up to date is then decided as
 for any other: by the digests of the weights and the scene file it records
 (:mod:`multipark.benchmark.provenance`), not by its age, so scores restored on another machine
 count exactly when they were made from these weights and these scenes. Plans and drives, which
@@ -35,7 +38,7 @@ from __future__ import annotations
 import io
 import shutil
 import sys
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 from multipark.benchmark.layout import Layout
@@ -50,6 +53,18 @@ OUTPUT_FILES = ("figures/plans.json",)  # of the figures folder, only the plans 
 
 def _same_bytes(a: Path, b: Path) -> bool:
     return a.exists() and b.exists() and a.stat().st_size == b.stat().st_size and a.read_bytes() == b.read_bytes()
+
+
+def _step(checkpoint: Path) -> int:
+    """The optimizer steps a checkpoint holds (-1: none there, or unreadable)."""
+    from multipark.training.checkpoint import load_checkpoint
+
+    if not checkpoint.is_file():
+        return -1
+    try:
+        return int(load_checkpoint(checkpoint).get("step", -1))
+    except (OSError, ValueError):
+        return -1
 
 
 def _adopted_file(folder: Path) -> bool:
@@ -97,7 +112,7 @@ class Store:
         for run in runs:
             src, dst = self.run_dir(run.name), self.layout.run_dir(run.name)
             done = (src / WEIGHTS).is_file()
-            unfinished = not done and (src / "last.pt").is_file() and not (dst / "last.pt").exists()
+            unfinished = not done and (src / "last.pt").is_file() and _step(src / "last.pt") > _step(dst / "last.pt")
             if not (done or unfinished) or self.layout.checkpoint(run.name).exists():
                 continue
             if not (src / "benchmark.json").is_file():
@@ -118,19 +133,31 @@ class Store:
                 continue
             _copy(src / WEIGHTS, self.layout.checkpoint(run.name))  # last: the run is done once it is there
             lines.append(f"store: {run.name} restored from {src}")
+        return lines
+
+    def restore_outputs(self, current: Callable[[Path], dict | None]) -> list[str]:
+        """Copy the stored scores, timing and figure plans into the output folder where it lacks them, or where
+        its own file was made from other sources than the current ones and the stored one from the current
+        ones (``current``: a stored file's path relative to the store -> the current sources' digests, or
+        ``None`` where they are unknown: then only a missing file is copied)."""
+        from multipark.benchmark.provenance import recorded_sources
+        from multipark.io.atomic import read_json_record
+
         restored = 0
         for sub in OUTPUT_DIRS:
             for src in sorted((self.root / sub).rglob("*.json")) if (self.root / sub).is_dir() else []:
                 rel = src.relative_to(self.root)
-                if sub == "figures" and str(rel) not in OUTPUT_FILES:
+                if sub == "figures" and rel.as_posix() not in OUTPUT_FILES:
                     continue
                 dst = self.layout.root / rel
-                if not dst.exists():
-                    _copy(src, dst)
+                if dst.exists():
+                    now = current(rel)
+                    if (now is None or recorded_sources(read_json_record(dst)) == now
+                            or recorded_sources(read_json_record(src)) != now):
+                        continue
+                if _copy(src, dst):
                     restored += 1
-        if restored:
-            lines.append(f"store: {restored} score and timing files restored from {self.root}")
-        return lines
+        return [f"store: {restored} score, timing and figure files restored from {self.root}"] if restored else []
 
     # ------------------------------------------------------------------ keep
     def keep_run(self, run, stage1: bool, unfinished: bool = False) -> bool:
@@ -148,6 +175,8 @@ class Store:
         if stage1 and (src / "stage1.pt").is_file():
             wrote |= _copy(src / "stage1.pt", dst / "stage1.pt")
         if not final.exists():
+            if _step(src / "last.pt") <= _step(dst / "last.pt"):
+                return wrote  # the stored one is as far along (another machine's, perhaps further)
             return _copy(src / "last.pt", dst / "last.pt") or wrote
         if _adopted_file(src):  # its weights are a checkpoint file in the repository already (a shipped one)
             return wrote

@@ -12,8 +12,8 @@ whole ``plan`` (rasterise, network and everything after it) and the network alon
   its two chains, one per first gear, as OnlyReg does, and returns the better one.
 
 The measurements are kept in ``OUT/timing/table_II.json`` and redone only when a checkpoint's
-weights (their digest: :mod:`multipark.benchmark.provenance`), the models, the scenes or the
-planner settings changed.
+weights (their digest: :mod:`multipark.benchmark.provenance`), the models, the scene ids, the
+planner settings or the machine (CPU model, cores, torch) changed.
 """
 
 from __future__ import annotations
@@ -59,8 +59,15 @@ def time_planner(planner, scenes: list[Scene], warmup: int) -> dict[str, list]:
 
 
 def _settings(spec: BenchmarkSpec) -> dict:
+    """What a timing record must have been measured with: the settings and the machine (a record restored on
+    another CPU is measured again)."""
+    import os
+
+    from multipark.benchmark.report import cpu_model
+
     return {"threads": 1, "batch": 1, "warmup": spec.timing.warmup, **plan_settings(spec, "learned"),
-            "one_candidate": ONE_CANDIDATE}
+            "one_candidate": ONE_CANDIDATE,
+            "machine": f"{cpu_model()}, {os.cpu_count()} cores, torch {torch.__version__}"}
 
 
 def timing_fresh(path: Path, spec: BenchmarkSpec, checkpoints: dict[str, Path], scenes: list[Scene]) -> bool:

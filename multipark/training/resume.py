@@ -1,7 +1,8 @@
 """Whether a run folder may be resumed with a given config.
 
 A run resumes only with the config it was started with: every field must match the recorded
-one except those that change neither the batches nor the weights (:data:`FREE_FIELDS`). With
+one except those that change neither the batches nor the weights (:data:`FREE_FIELDS`) and
+``init_from``, which only starts a run (:data:`RESUME_FREE`). With
 ``extend=True`` the step counts may also change, so a finished or stopped run can be trained
 further, as long as the steps already done keep their meaning (a run past stage 1 keeps its
 ``stage1_steps``; a run in stage 1 may not end stage 1 before the step it has reached).
@@ -15,6 +16,9 @@ from multipark.io.errors import InputError
 from multipark.training.config import TrainConfig
 
 FREE_FIELDS = ("num_threads", "progress", "stop_at_step", "ckpt_every", "log_every")
+# read only when a run starts: a resumed run takes its weights from last.pt, so the file that warm-started it may
+# have moved (a run restored on another machine, multipark/benchmark/store.py)
+RESUME_FREE = ("init_from",)
 STEP_FIELDS = ("stage1_steps", "stage2_steps")
 
 
@@ -56,7 +60,7 @@ def check_resume(config: TrainConfig, out: str | Path, extend: bool = False) -> 
     except (ValueError, TypeError):  # a config this code cannot read: compared as written
         recorded = {**{k: v for k, v in TrainConfig().to_dict().items() if not isinstance(v, dict)},
                     **state["config"]}
-    ignore = FREE_FIELDS + (STEP_FIELDS if extend else ())
+    ignore = FREE_FIELDS + RESUME_FREE + (STEP_FIELDS if extend else ())
     diff = config_differences(recorded, config.to_dict(), ignore)
     if diff:
         shown = ", ".join(diff[:8]) + (f" and {len(diff) - 8} more" if len(diff) > 8 else "")
