@@ -180,13 +180,15 @@ def _save(path, cfg):
     return path
 
 
-@pytest.fixture(scope="module", params=["flat", "planes+skip", "lift"])
+@pytest.fixture(scope="module", params=["flat", "planes+skip", "lift", "pixels"])
 def camera_ckpt(tmp_path_factory, request):
-    """A camera checkpoint: the flat-floor IPM; two IPM planes, the heads' skips and their U-Net decoder; or the
-    depth lift (their weights drawn at random, not at their neutral start, so that the graph's use of them shows)."""
+    """A camera checkpoint: the flat-floor IPM; two IPM planes, the heads' skips and their U-Net decoder; the
+    depth lift; or the pixel IPM on two planes (their weights drawn at random, not at their neutral start, so that
+    the graph's use of them shows)."""
     folder = tmp_path_factory.mktemp("onnx-camera")
     extra = {"flat": {}, "planes+skip": dict(camera_heights=(0.0, 0.7), camera_head_skip=True, camera_head_decoder=True),
-             "lift": dict(camera_depth_bins=8, camera_lift_features=4)}[request.param]
+             "lift": dict(camera_depth_bins=8, camera_lift_features=4),
+             "pixels": dict(camera_heights=(0.0, 0.7), camera_pixel_ipm=True)}[request.param]
     cfg = tiny_config(input_mode="camera", camera_rig=str(write_tiny_rig(folder)), camera_channels=(8, 8, 16),
                       camera_features=8, n_segments=3, **extra)
     path = _save(folder / "camera.pt", cfg)
@@ -194,7 +196,7 @@ def camera_ckpt(tmp_path_factory, request):
         state = torch.load(path)
         gen = torch.Generator().manual_seed(1)
         for k, v in state["model"].items():
-            if ".planes." in k or "_skip." in k or ".head_decoder." in k or ".lift_out." in k:
+            if any(p in k for p in (".planes.", "_skip.", ".head_decoder.", ".lift_out.", ".pixel_net.")):
                 state["model"][k] = torch.randn(v.shape, generator=gen) * 0.3
         torch.save(state, path)
     return path
@@ -209,6 +211,9 @@ def test_gather_ipm_is_the_sparse_product(camera_ckpt):
     if cam.lift is not None:  # and the lift's scatter-add is its sparse sum
         with torch.no_grad():
             assert torch.allclose(ScatterLift(cam.lift)(x), cam.lift(x)["features"], atol=1e-5)
+    if cam.pixel_ipm is not None:  # and the pixel IPM's gathers its sparse product
+        px = torch.randn(2, cam.pixel_ipm.cameras, 3, *cam.pixel_ipm.feature_shape)
+        assert torch.allclose(GatherIPM(cam.pixel_ipm)(px), cam.pixel_ipm(px), atol=1e-6)
 
 
 def test_camera_mode_matches_torch(camera_ckpt, tmp_path):

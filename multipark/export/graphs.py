@@ -148,14 +148,19 @@ class CameraGraph(nn.Module):
         self.planes = camera.planes  # the merge of several IPM planes, or None
         self.lift = ScatterLift(camera.lift) if camera.lift is not None else None  # the depth lift, or None
         self.lift_out = camera.lift_out if camera.lift is not None else None
+        self.pixel_ipm = GatherIPM(camera.pixel_ipm) if camera.pixel_ipm is not None else None
+        self.pixel_net = camera.pixel_net
 
     def forward(self, images: Tensor) -> dict[str, Tensor]:
         """``(B, C, 3, H, W)`` float images in ``[0, 1]`` -> ``features`` ``(B, F, H_bev, W_bev)``."""
         c = len(self.camera_names)
-        feats = self.backbone(self.normalise(images).flatten(0, 1))  # (B * C, F, h, w)
+        x = self.normalise(images)
+        feats = self.backbone(x.flatten(0, 1))  # (B * C, F, h, w)
         feats = feats.reshape((-1, c) + tuple(feats.shape[1:]))  # (B, C, F, h, w)
         bev = self.ipm(feats)
         bev = bev if self.planes is None else self.planes(bev)
+        if self.pixel_ipm is not None:
+            bev = bev + self.pixel_net(self.pixel_ipm(x))
         if self.lift is not None:
             bev = bev + self.lift_out(self.lift(feats))
         return {"features": bev}

@@ -22,6 +22,13 @@ by a predicted depth distribution, which ``loss.w_depth`` supervises with the re
 convolution that starts at zero, so a model warm-started from one without the lift starts out
 computing what that model computes.
 
+``ModelConfig.camera_pixel_ipm`` also samples the images' own pixels (normalised RGB) onto the same
+planes, at the images' full resolution rather than the backbone's quarter (where a car meets the
+floor, the IPM image holds the edge to a cell; the features hold it to about four pixels), and adds
+a small convolution of those ``3 · Z`` channels (3x3 to 16 channels, ReLU, 1x1 to
+``camera_features``) to the features; its last layer starts at zero, so a warm-started model
+starts out computing what its source computes.
+
 History frames: the paper feeds ``t`` past frames. This front end sees one frame, the one at
 the planning start. The data engine's samples are static scenes seen from single start poses;
 there is no recorded drive whose past frames would align with a sample, and rendering past
@@ -50,6 +57,7 @@ from multipark.model.camera_lift import DepthLift
 from multipark.model.config import ModelConfig
 
 IMAGE_MEAN, IMAGE_STD = 0.45, 0.25  # of the renderer's images, roughly: inputs near zero mean, unit spread
+PIXEL_WIDTH = 16  # channels of the pixel IPM's first convolution (camera_pixel_ipm)
 
 
 def model_bev_config(config: ModelConfig) -> BEVConfig:
@@ -96,6 +104,13 @@ class CameraBEV(nn.Module):
                 self.planes.weight.zero_()
                 self.planes.bias.zero_()
                 self.planes.weight[torch.arange(f), torch.arange(f) * z] = 1.0
+        self.pixel_ipm = self.pixel_net = None
+        if config.camera_pixel_ipm:
+            self.pixel_ipm = IPMSampler(grids, 1, self.image_shape, config.camera_merge)
+            self.pixel_net = nn.Sequential(nn.Conv2d(3 * z, PIXEL_WIDTH, 3, padding=1), nn.ReLU(inplace=True),
+                                           nn.Conv2d(PIXEL_WIDTH, f, 1))
+            nn.init.zeros_(self.pixel_net[2].weight)
+            nn.init.zeros_(self.pixel_net[2].bias)
         self.lift = None
         if config.depth_lift:
             self.lift = DepthLift(rig, bev, STRIDE, f, config.camera_lift_features, config.depth_bins())
@@ -115,9 +130,12 @@ class CameraBEV(nn.Module):
         if c != len(self.camera_names) or tuple(images.shape[2:]) != (3, *self.image_shape):
             raise ValueError(f"expected images (B, {len(self.camera_names)}, 3, {self.image_shape[0]}, "
                              f"{self.image_shape[1]}), got {tuple(images.shape)}")
-        feats = self.backbone(self.normalise(images).flatten(0, 1)).unflatten(0, (b, c))  # (B, C, F, h, w)
+        x = self.normalise(images)
+        feats = self.backbone(x.flatten(0, 1)).unflatten(0, (b, c))  # (B, C, F, h, w)
         bev = self.ipm(feats)
         bev = bev if self.planes is None else self.planes(bev)
+        if self.pixel_ipm is not None:
+            bev = bev + self.pixel_net(self.pixel_ipm(x))  # (B, 3 · Z, H_bev, W_bev) pixels -> features
         if self.lift is None:
             return {"features": bev}
         lifted = self.lift(feats)

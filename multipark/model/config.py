@@ -11,7 +11,7 @@ INPUT_MODES = ("raster", "camera")
 CAMERA_BACKBONES = ("mbconv", "resnet", "efficientnet_b0")  # multipark/model/camera_backbone.py
 CAMERA_FIELDS = ("input_mode", "camera_rig", "camera_backbone", "camera_channels", "camera_features", "camera_merge",
                  "camera_heights", "camera_head_skip", "camera_head_decoder", "camera_depth_bins", "camera_depth_range",
-                 "camera_lift_features")
+                 "camera_lift_features", "camera_pixel_ipm")
 DEPTH_FIELDS = ("camera_depth_bins", "camera_depth_range", "camera_lift_features")  # read with camera_depth_bins > 0
 
 
@@ -83,6 +83,8 @@ class ModelConfig:
     #   (multipark/model/camera_lift.py), its depth head supervised where loss.w_depth > 0; 0 = the IPM alone
     camera_depth_range: tuple[float, ...] = (0.5, 16.5)  # [m] near and far edge of the depth bins along a ray
     camera_lift_features: int = 16  # L: context channels the depth lift places on the BEV grid
+    camera_pixel_ipm: bool = False  # also sample the images' own pixels onto the BEV planes (full resolution, not
+    #   the backbone's 1/4) and add a small convolution of them to the features (multipark/model/camera_encoder.py)
 
     def __post_init__(self) -> None:
         self.encoder_channels = tuple(int(c) for c in self.encoder_channels)
@@ -201,8 +203,9 @@ class ModelConfig:
             for name in CAMERA_FIELDS:
                 d.pop(name)
         else:
-            if not self.camera_head_decoder:
-                d.pop("camera_head_decoder")  # a camera config without it reads (and is fingerprinted) as before
+            for name in ("camera_head_decoder", "camera_pixel_ipm"):
+                if not d[name]:
+                    d.pop(name)  # a camera config without it reads (and is fingerprinted) as before
             if not self.camera_depth_bins:
                 for name in DEPTH_FIELDS:
                     d.pop(name)  # as without the depth lift
