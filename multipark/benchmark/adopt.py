@@ -19,10 +19,9 @@ the stage-2 ablations that would start from it train their own stage 1.
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
-from multipark.io.atomic import write_json_atomic
+from multipark.io.atomic import copy_file_atomic, write_json_atomic
 
 ADOPTED_FILE = "adopted_from.json"  # written into a run folder taken from another
 COPIED = ("config.yaml", "train.csv", "val.csv", "stage1.pt")  # copied when present; final.pt last
@@ -66,12 +65,6 @@ def adopted_source(run_dir: str | Path) -> str | None:
     return str(record["source"]) if record and record.get("source") else None
 
 
-def _copy_atomic(src: Path, dst: Path) -> None:
-    tmp = dst.with_name(dst.name + ".part")
-    shutil.copyfile(src, tmp)
-    tmp.replace(dst)
-
-
 def discard_adoption(folder: str | Path) -> None:
     """Remove what a copy killed before its ``final.pt`` left in ``folder`` (its record and the files it lists)."""
     folder = Path(folder)
@@ -104,13 +97,13 @@ def adopt_run(run, source: str | Path, folder: str | Path) -> str | None:
     if source.is_file():  # a checkpoint: the finished run's weights alone
         write_json_atomic(folder / ADOPTED_FILE, {"source": str(source), "fingerprint": run.fingerprint,
                                                   "copied": [FINAL]}, indent=1)
-        _copy_atomic(source, folder / FINAL)
+        copy_file_atomic(source, folder / FINAL)
         return None
     for name in COPIED:
         if (source / name).is_file():
-            _copy_atomic(source / name, folder / name)
+            copy_file_atomic(source / name, folder / name)
     write_json_atomic(folder / ADOPTED_FILE, {"source": str(source), "fingerprint": run.fingerprint,
                                               "copied": [n for n in (*COPIED, FINAL) if (source / n).is_file()]},
                       indent=1)
-    _copy_atomic(source / FINAL, folder / FINAL)
+    copy_file_atomic(source / FINAL, folder / FINAL)
     return None

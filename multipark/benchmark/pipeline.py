@@ -204,29 +204,30 @@ class Benchmark:
                         and drive_metrics_fresh(self.layout, self.spec, folder, es)):
                     self.store.keep_output(self.layout.drive_metrics(folder, es.name))
         if "II" in self.spec.tables and self.layout.timing().exists():
-            rows = self.spec.tables["II"].rows
-            ckpts = {self.runs[n].name: self.layout.checkpoint(self.runs[n].name) for n in rows.values()}
-            n = self.spec.timing.scenes
-            scenes = [s for d in SUITE_DIFFICULTIES for s in self.sets[d].scenes[:n]]
-            if timing_fresh(self.layout.timing(), self.spec, ckpts, scenes):
+            if timing_fresh(self.layout.timing(), self.spec, *self._timing_inputs()):
                 self.store.keep_output(self.layout.timing())
         plans = figure_plans(self.layout)
         if plans.exists():
             self.store.keep_output(plans)
 
     # ------------------------------------------------------------------ timing
+    def _timing_inputs(self) -> tuple[dict[str, Path], list]:
+        """Table II's checkpoints (run folder -> ``final.pt``) and scenes (the first ``timing.scenes`` of each
+        fixed suite)."""
+        rows = self.spec.tables["II"].rows
+        ckpts = {self.runs[n].name: self.layout.checkpoint(self.runs[n].name) for n in rows.values()}
+        n = self.spec.timing.scenes
+        return ckpts, [s for d in SUITE_DIFFICULTIES for s in self.sets[d].scenes[:n]]
+
     def timing(self) -> tuple[dict | None, list[str]]:
         """Table II's record (measured now when stale, every model is trained and Table II is asked for), or
         ``None`` and what is missing."""
         if "II" not in self.spec.tables:
             return None, []
-        rows = self.spec.tables["II"].rows
-        ckpts = {self.runs[n].name: self.layout.checkpoint(self.runs[n].name) for n in rows.values()}
+        ckpts, scenes = self._timing_inputs()
         missing = [f"{name} (not trained)" for name, p in ckpts.items() if not p.exists()]
         if missing:
             return None, missing
-        n = self.spec.timing.scenes
-        scenes = [s for d in SUITE_DIFFICULTIES for s in self.sets[d].scenes[:n]]
         path = self.layout.timing()
         if not timing_fresh(path, self.spec, ckpts, scenes):
             if "II" not in self.tables:

@@ -35,14 +35,12 @@ Every file is written atomically; a file whose content is already stored is not 
 
 from __future__ import annotations
 
-import io
-import shutil
 import sys
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
 from multipark.benchmark.layout import Layout
-from multipark.io.atomic import write_bytes_atomic
+from multipark.io.atomic import copy_file_atomic
 from multipark.io.errors import InputError
 
 WEIGHTS = "weights.pt"
@@ -81,9 +79,7 @@ def _copy(src: Path, dst: Path) -> bool:
     if _same_bytes(src, dst):
         return False
     dst.parent.mkdir(parents=True, exist_ok=True)
-    tmp = dst.with_name(dst.name + ".part")
-    shutil.copyfile(src, tmp)
-    tmp.replace(dst)
+    copy_file_atomic(src, dst)
     return True
 
 
@@ -189,19 +185,12 @@ class Store:
     @staticmethod
     def _keep_weights(final: Path, dst: Path) -> bool:
         from multipark.benchmark.provenance import weights_digest
+        from multipark.training.export import export_weights
 
         if dst.exists() and weights_digest(dst) == weights_digest(final):
             return False
-        import torch
-
-        from multipark.training.checkpoint import load_checkpoint
-
-        state = load_checkpoint(final)
-        slim = {k: state[k] for k in ("format", "model", "config", "step") if k in state}
-        buf = io.BytesIO()
-        torch.save(slim, buf)
         dst.parent.mkdir(parents=True, exist_ok=True)
-        write_bytes_atomic(dst, buf.getvalue())
+        export_weights(final, dst)  # what `multipark train --export` writes: no optimizer state
         return True
 
     def keep_output(self, path: Path) -> bool:

@@ -82,6 +82,16 @@ def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
         raise
 
 
+def copy_file_atomic(src: str | os.PathLike, dst: str | os.PathLike) -> None:
+    """Copy ``src`` to ``dst`` through ``dst.part`` and a rename: a copy killed half way leaves no ``dst``."""
+    import shutil
+
+    dst = Path(dst)
+    tmp = dst.with_name(dst.name + ".part")
+    shutil.copyfile(src, tmp)
+    tmp.replace(dst)
+
+
 def write_json_atomic(path: str | os.PathLike, obj, indent: int | None = None) -> None:
     """Serialise ``obj`` as JSON (no NaN/inf allowed) and write it atomically."""
     text = json.dumps(obj, indent=indent, allow_nan=False)
