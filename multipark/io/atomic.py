@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -84,8 +85,6 @@ def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
 
 def copy_file_atomic(src: str | os.PathLike, dst: str | os.PathLike) -> None:
     """Copy ``src`` to ``dst`` through ``dst.part`` and a rename: a copy killed half way leaves no ``dst``."""
-    import shutil
-
     dst = Path(dst)
     tmp = dst.with_name(dst.name + ".part")
     shutil.copyfile(src, tmp)
