@@ -184,3 +184,30 @@ def test_jpeg_store_keeps_each_samples_bytes():
         store.put(key, jpegs)
     assert len(store) == 6 and store.get((0, 1, 0)) is None
     assert all(store.get(key) == jpegs for key, jpegs in samples.items())
+
+
+def test_reader_keeps_files_open_and_reads_what_a_single_read_does(data, tmp_path):
+    import pickle
+
+    from multipark.dataset.camera_files import CameraFileReader, read_sample_jpegs
+
+    root, _ = data
+    cams = tiny_rig().names
+    reader = CameraFileReader(max_open=1 + 1)
+    for k in (0, 1, 0):
+        assert reader.read(root / "cameras", k, 0, cams) == read_sample_jpegs(root / "cameras", k, 0, cams)
+    assert len(reader._open) == 2
+    reader.max_open = 2 - 1
+    reader.read(root / "cameras", 1, 0, cams)
+    assert len(reader._open) == 0  # a one-file reader closes after each read
+    clone = pickle.loads(pickle.dumps(CameraFileReader()))
+    assert clone._open == {} and clone.read(root / "cameras", 1, 0, cams) == read_sample_jpegs(root / "cameras", 1, 0,
+                                                                                                   cams)
+    copy = tmp_path / "cameras"
+    shutil.copytree(root / "cameras", copy)
+    camera_path(copy, 1).write_bytes(b"not a zip")
+    with pytest.raises(InputError, match="damaged camera file"):
+        CameraFileReader().read(copy, 1, 0, cams)
+    camera_path(copy, 1).unlink()
+    with pytest.raises(InputError, match="missing camera file"):
+        CameraFileReader().read(copy, 1, 0, cams)

@@ -43,6 +43,9 @@ def build_parser() -> OneLineParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; returns the exit code (2 on bad input, with one line on stderr)."""
+    from multipark.allocator import keep_freed_memory
+
+    keep_freed_memory()  # big tensors reused from the heap, not faulted in anew each step
     parser = build_parser()
     args = parser.parse_args(argv)
     warnings.formatwarning = lambda msg, cat, *a, **k: f"multipark: warning: {msg}\n"

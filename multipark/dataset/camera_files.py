@@ -195,19 +195,72 @@ def camera_file_problem(camera_dir: str | os.PathLike, index: int, want: dict) -
 def read_sample_jpegs(camera_dir: str | os.PathLike, index: int, sample: int, cameras: tuple[str, ...]) -> list[bytes]:
     """The JPEG bytes of one sample's images, in ``cameras`` order (each member's CRC-32 checked on reading).
 
+    Opens the file for this one read; :class:`CameraFileReader` keeps files open for many.
+
     Raises:
         InputError: the file is missing or damaged (naming it).
     """
-    path = camera_path(camera_dir, index)
-    try:
-        with zipfile.ZipFile(path) as zf:
+    return CameraFileReader(max_open=1).read(camera_dir, index, sample, cameras)
+
+
+class CameraFileReader:
+    """Reads samples' JPEG bytes from camera files, keeping up to ``max_open`` of them open.
+
+    Opening a zip file parses its whole central directory (four members a sample, some two thousand
+    a shard), which costs more than reading one sample's images; a training epoch reads every sample
+    once in random order, so a reader keeps the files it opened (the least recently used closed past
+    ``max_open``). Pickled (a data-loader worker), it starts with none open.
+    """
+
+    def __init__(self, max_open: int = 256) -> None:
+        self.max_open = max_open
+        self._open: dict[Path, zipfile.ZipFile] = {}  # least recently used first
+
+    def read(self, camera_dir: str | os.PathLike, index: int, sample: int, cameras: tuple[str, ...]) -> list[bytes]:
+        """As :func:`read_sample_jpegs`.
+
+        Raises:
+            InputError: the file is missing or damaged (naming it).
+        """
+        path = camera_path(camera_dir, index)
+        try:
+            zf = self._zip(path)
             return [zf.read(member_name(sample, c)) for c in cameras]
-    except FileNotFoundError:
-        raise InputError("missing camera file", file=str(path)) from None
-    except KeyError as e:
-        raise InputError(f"incomplete camera file (missing {e.args[0]})", file=str(path)) from None
-    except (zipfile.BadZipFile, zlib.error, OSError, EOFError, ValueError) as e:
-        raise InputError(f"damaged camera file: {' '.join(str(e).split())}", file=str(path)) from None
+        except FileNotFoundError:
+            raise InputError("missing camera file", file=str(path)) from None
+        except KeyError as e:
+            raise InputError(f"incomplete camera file (missing {e.args[0]})", file=str(path)) from None
+        except (zipfile.BadZipFile, zlib.error, OSError, EOFError, ValueError) as e:
+            self._drop(path)
+            raise InputError(f"damaged camera file: {' '.join(str(e).split())}", file=str(path)) from None
+        finally:
+            if self.max_open <= 1:
+                self.close()
+
+    def _zip(self, path: Path) -> zipfile.ZipFile:
+        zf = self._open.pop(path, None)
+        if zf is None:
+            while len(self._open) >= max(self.max_open, 1):
+                self._open.pop(next(iter(self._open))).close()
+            zf = zipfile.ZipFile(path)
+        self._open[path] = zf  # now the most recently used
+        return zf
+
+    def _drop(self, path: Path) -> None:
+        zf = self._open.pop(path, None)
+        if zf is not None:
+            zf.close()
+
+    def close(self) -> None:
+        """Close every open file."""
+        while self._open:
+            self._open.popitem()[1].close()
+
+    def __getstate__(self) -> dict:
+        return {"max_open": self.max_open, "_open": {}}
+
+    def __del__(self) -> None:
+        self.close()
 
 
 # ---------------------------------------------------------------------------------------- manifest

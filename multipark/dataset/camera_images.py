@@ -12,11 +12,11 @@ from multipark.camera.jpeg import decode_jpeg
 from multipark.camera.rig import rig_from_dict
 from multipark.dataset.camera_files import (
     CAMERA_FORMAT_VERSION,
+    CameraFileReader,
     camera_path,
     check_camera_file,
     default_camera_dir,
     read_camera_manifest,
-    read_sample_jpegs,
     samples_key,
 )
 from multipark.dataset.shards import read_manifest_digest
@@ -60,6 +60,7 @@ class CameraImages:
             self.digests.append(man["digest"])
         self.names: tuple[str, ...] = layout[0]
         self.shape: tuple[int, int] = layout[1][0]
+        self._reader = CameraFileReader()  # files kept open between samples
 
     def check_shard(self, root: int, index: int, shard: dict) -> None:
         """Check that shard ``index`` of root ``root`` has its camera file (without reading its images).
@@ -81,7 +82,7 @@ class CameraImages:
 
     def jpegs(self, root: int, index: int, sample: int) -> list[bytes]:
         """One sample's JPEG bytes, rig order."""
-        return read_sample_jpegs(self.dirs[root], index, sample, self.names)
+        return self._reader.read(self.dirs[root], index, sample, self.names)
 
     def decode(self, jpegs: list[bytes], ref: tuple[int, int, int]) -> torch.Tensor:
         """``(C, 3, H, W)`` uint8 from one sample's JPEG bytes (``ref``: its root, shard and sample, for errors)."""
