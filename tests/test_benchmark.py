@@ -274,7 +274,7 @@ def test_packaged_spec_resolves_and_shares_identical_runs():
     from multipark.model.config import CAMERA_FIELDS
     camera = load_config(resolve_config("multipark_camera"))
     def camera_settings(c):
-        return (c.stage1_steps, c.stage2_steps, c.model.dropout, c.model.token_pool,
+        return (c.stage1_steps, c.stage2_steps, c.model.dropout, c.model.token_pool, c.loss.occ_kind_weight,
                 tuple(repr(getattr(c.model, f)) for f in CAMERA_FIELDS))
     assert {camera_settings(r.config) for r in owners - raster} == {camera_settings(camera)}
     assert all(runs[r.init_from_run].config.model.kind == r.config.model.kind and

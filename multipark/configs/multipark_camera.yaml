@@ -9,9 +9,7 @@
 # encoder past its first convolution start trained; the image backbone and the encoder's first
 # convolution (33 camera-feature channels instead of 3 rasters) start fresh.
 # The camera options were chosen on a tuning set (docs/benchmarks/camera_options_ab.md): the multi-plane
-# IPM (camera_heights), and token_pool 2 so that the whole decoder starts from the raster model; the OCC
-# loss weighted 3x on the cells of walls, curbs, pillars and boxes (loss.occ_kind_weight), which
-# halved the walls and curbs the heads miss and cut camera-mode collisions on two tuning seeds.
+# IPM (camera_heights), and token_pool 2 so that the whole decoder starts from the raster model.
 # 8500 steps at about 0.78 s each on a 2-core AMD EPYC: about 111 min of optimizer steps.
 base: multipark_cpu
 model:
@@ -28,6 +26,3 @@ stage1_steps: 8500
 stage2_steps: 0            # no argmax finetuning: the steps go to perception
 init_from: multipark_default.pt  # the shipped raster model (multipark/assets); tensors of another shape
                                  # (the encoder's first convolution) start fresh
-loss:
-  occ_kind_weight: 3.0     # the OCC loss on the cells of obstacles other than parked cars weighted 3x
-                           # (planning test: docs/benchmarks/camera_options_ab.md)
