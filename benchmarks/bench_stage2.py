@@ -35,6 +35,7 @@ sys.path.insert(0, str(HERE))
 
 from machine import cpu_name  # noqa: E402
 
+from multipark.allocator import keep_freed_memory  # noqa: E402
 from multipark.data.features import bev_config_of  # noqa: E402
 from multipark.dataset.torch_dataset import ShardDataset  # noqa: E402
 from multipark.model import build_anchors, build_criterion, build_model  # noqa: E402
@@ -78,6 +79,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", help="also write the Markdown report here")
     args = ap.parse_args()
+    keep_freed_memory()  # the allocator as `multipark train` sets it
     torch.set_num_threads(args.threads)
     cfg = load_config(args.config)
     m = cfg.model

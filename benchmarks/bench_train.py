@@ -175,6 +175,9 @@ def main() -> None:
             v["procs"] = int(v["overrides"].get("processes", _config_processes(tree, args.config)))
         threads = args.threads if "num_threads" in v["overrides"] else max(1, args.threads // v["procs"])
         env["PYTHONPATH"] = str(tree)
+        # glibc's allocator as `multipark train` sets it (multipark/allocator.py), for trees without that module too
+        env.setdefault("MALLOC_MMAP_THRESHOLD_", str(1 << 30))
+        env.setdefault("MALLOC_TRIM_THRESHOLD_", str((1 << 31) - 1))
         for seed in seeds:
             run_dir = work / "runs" / f"{v['label']}-seed{seed}"
             if run_dir.exists():

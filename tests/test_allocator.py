@@ -1,37 +1,44 @@
-"""The allocator settings: freed tensors' memory reused, not faulted in anew (``multipark.allocator``)."""
+"""The allocator settings: large tensors served from the heap and reused, not mapped anew (``multipark.allocator``)."""
 
+import platform
 import subprocess
 import sys
 
 import pytest
 
-from multipark.allocator import keep_freed_memory
-
-_LOOP = """
-import resource, sys, torch
+# In a fresh process: how many blocks glibc has mapped on their own (mallinfo2's hblks) while a 40 MiB tensor lives,
+# and how many bytes of the heap are in use then and after it is freed (a page-size-independent count).
+_PROBE = """
+import ctypes, torch
 {setup}
+class Info(ctypes.Structure):
+    _fields_ = [(n, ctypes.c_size_t) for n in
+                ("arena", "ordblks", "smblks", "hblks", "hblkhd", "usmblks", "fsmblks", "uordblks", "fordblks",
+                 "keepcost")]
+libc = ctypes.CDLL(None)
+libc.mallinfo2.restype = Info
+before = libc.mallinfo2().hblks
 x = torch.ones(10 * 2**20)  # 40 MiB: above glibc's largest dynamic mmap threshold (32 MiB)
-r0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
-for _ in range(20):
-    y = x * 2.0
-    del y
-print(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - r0)
+during = libc.mallinfo2().hblks
+print(during - before)
 """
 
 
-def _faults(setup: str) -> int:
-    out = subprocess.run([sys.executable, "-c", _LOOP.format(setup=setup)], capture_output=True, text=True, check=True)
+def _mapped_blocks(setup: str) -> int:
+    out = subprocess.run([sys.executable, "-c", _PROBE.format(setup=setup)], capture_output=True, text=True,
+                         check=True)
     return int(out.stdout.split()[-1])
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's mallopt")
-def test_freed_tensors_are_reused_not_faulted_in_again():
-    assert keep_freed_memory()
-    pages = 10 * 2**20 * 4 // 4096  # one 40 MiB tensor's pages
-    plain = _faults("")
-    kept = _faults("from multipark.allocator import keep_freed_memory; assert keep_freed_memory()")
-    assert plain > 15 * pages  # each of the 20 products faults its pages in anew
-    assert kept < plain / 2  # most products reuse pages an earlier one faulted in
+def _glibc_at_least(major: int, minor: int) -> bool:
+    lib, version = platform.libc_ver()
+    return lib == "glibc" and tuple(int(v) for v in version.split(".")[:2]) >= (major, minor)
+
+
+@pytest.mark.skipif(not _glibc_at_least(2, 35), reason="glibc 2.35 or later (mmap thresholds above 32 MiB)")
+def test_a_large_tensor_comes_from_the_heap_with_the_settings():
+    assert _mapped_blocks("") == 1  # glibc's defaults: a mapping of its own, unmapped when freed
+    assert _mapped_blocks("from multipark.allocator import keep_freed_memory; assert keep_freed_memory()") == 0
 
 
 def test_command_line_sets_it(monkeypatch):

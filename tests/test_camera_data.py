@@ -186,28 +186,44 @@ def test_jpeg_store_keeps_each_samples_bytes():
     assert all(store.get(key) == jpegs for key, jpegs in samples.items())
 
 
-def test_reader_keeps_files_open_and_reads_what_a_single_read_does(data, tmp_path):
+def test_reader_keeps_files_open_and_reads_each_samples_members(data, tmp_path):
+    import multiprocessing
     import pickle
 
-    from multipark.dataset.camera_files import CameraFileReader, read_sample_jpegs
+    from multipark.dataset.camera_files import CameraFileReader
 
     root, _ = data
     cams = tiny_rig().names
-    reader = CameraFileReader(max_open=1 + 1)
-    for k in (0, 1, 0):
-        assert reader.read(root / "cameras", k, 0, cams) == read_sample_jpegs(root / "cameras", k, 0, cams)
-    assert len(reader._open) == 2
-    reader.max_open = 2 - 1
-    reader.read(root / "cameras", 1, 0, cams)
-    assert len(reader._open) == 0  # a one-file reader closes after each read
-    clone = pickle.loads(pickle.dumps(CameraFileReader()))
-    assert clone._open == {} and clone.read(root / "cameras", 1, 0, cams) == read_sample_jpegs(root / "cameras", 1, 0,
-                                                                                                   cams)
-    copy = tmp_path / "cameras"
-    shutil.copytree(root / "cameras", copy)
-    camera_path(copy, 1).write_bytes(b"not a zip")
+    cameras = tmp_path / "cameras"
+    shutil.copytree(root / "cameras", cameras)
+    shutil.copy(camera_path(cameras, 1), camera_path(cameras, 2))  # a third file to evict into
+
+    def direct(k):
+        with zipfile.ZipFile(camera_path(cameras, k)) as zf:
+            return [zf.read(member_name(0, c)) for c in cams]
+
+    reader = CameraFileReader(max_open=2)
+    for k in (0, 1, 0, 2):
+        assert reader.read(cameras, k, 0, cams) == direct(k)
+    assert set(reader._open) == {camera_path(cameras, 0), camera_path(cameras, 2)}  # 1, least recently used, closed
+    clone = pickle.loads(pickle.dumps(reader))
+    assert clone._open == {} and clone.read(cameras, 1, 0, cams) == direct(1)
+    # forked with files open: the child opens its own
+    ctx = multiprocessing.get_context("fork")
+    with ctx.Pool(1) as pool:
+        assert pool.apply(reader.read, (cameras, 0, 0, cams)) == direct(0)
+    assert reader.read(cameras, 0, 0, cams) == direct(0)
+    # a damaged file: a one-line error, not kept open, and read again once it is whole
+    good = camera_path(cameras, 2).read_bytes()
+    reader.close()
+    camera_path(cameras, 2).write_bytes(b"not a zip")
     with pytest.raises(InputError, match="damaged camera file"):
-        CameraFileReader().read(copy, 1, 0, cams)
-    camera_path(copy, 1).unlink()
+        reader.read(cameras, 2, 0, cams)
+    assert camera_path(cameras, 2) not in reader._open
+    camera_path(cameras, 2).write_bytes(good)
+    assert reader.read(cameras, 2, 0, cams) == direct(2)
+    camera_path(cameras, 1).unlink()
     with pytest.raises(InputError, match="missing camera file"):
-        CameraFileReader().read(copy, 1, 0, cams)
+        CameraFileReader().read(cameras, 1, 0, cams)
+    with pytest.raises(ValueError, match="max_open"):
+        CameraFileReader(max_open=0)

@@ -24,6 +24,7 @@ quality and seeds give the same bytes.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import io
 import json
@@ -198,9 +199,27 @@ def read_sample_jpegs(camera_dir: str | os.PathLike, index: int, sample: int, ca
     Opens the file for this one read; :class:`CameraFileReader` keeps files open for many.
 
     Raises:
-        InputError: the file is missing or damaged (naming it).
+        InputError: the file is missing, unreadable or damaged (naming it).
     """
-    return CameraFileReader(max_open=1).read(camera_dir, index, sample, cameras)
+    path = camera_path(camera_dir, index)
+    with _read_errors(path):
+        with zipfile.ZipFile(path) as zf:
+            return [zf.read(member_name(sample, c)) for c in cameras]
+
+
+@contextlib.contextmanager
+def _read_errors(path: Path):
+    """Turn what reading the camera file ``path`` raises into one-line :class:`InputError` s naming it."""
+    try:
+        yield
+    except FileNotFoundError:
+        raise InputError("missing camera file", file=str(path)) from None
+    except KeyError as e:
+        raise InputError(f"incomplete camera file (missing {e.args[0]})", file=str(path)) from None
+    except (zipfile.BadZipFile, zlib.error, EOFError, ValueError) as e:
+        raise InputError(f"damaged camera file: {' '.join(str(e).split())}", file=str(path)) from None
+    except OSError as e:
+        raise InputError(f"cannot read camera file: {e.strerror or e}", file=str(path)) from None
 
 
 class CameraFileReader:
@@ -209,38 +228,40 @@ class CameraFileReader:
     Opening a zip file parses its whole central directory (four members a sample, some two thousand
     a shard), which costs more than reading one sample's images; a training epoch reads every sample
     once in random order, so a reader keeps the files it opened (the least recently used closed past
-    ``max_open``). Pickled (a data-loader worker), it starts with none open.
+    ``max_open``). A file replaced on disk while open is still read from the copy that was opened
+    (the dataset's files are checked when it is opened, and do not change while it trains).
+    Pickled (a data-loader worker started by spawn), or used in a forked process, it starts with
+    none open, so that no two processes share a file offset. One reader per thread.
     """
 
     def __init__(self, max_open: int = 256) -> None:
+        if max_open < 1:
+            raise ValueError(f"max_open must be at least 1, got {max_open}")
         self.max_open = max_open
         self._open: dict[Path, zipfile.ZipFile] = {}  # least recently used first
+        self._pid = os.getpid()  # the process whose files ``_open`` holds
 
     def read(self, camera_dir: str | os.PathLike, index: int, sample: int, cameras: tuple[str, ...]) -> list[bytes]:
         """As :func:`read_sample_jpegs`.
 
         Raises:
-            InputError: the file is missing or damaged (naming it).
+            InputError: the file is missing, unreadable or damaged (naming it).
         """
         path = camera_path(camera_dir, index)
         try:
-            zf = self._zip(path)
-            return [zf.read(member_name(sample, c)) for c in cameras]
-        except FileNotFoundError:
-            raise InputError("missing camera file", file=str(path)) from None
-        except KeyError as e:
-            raise InputError(f"incomplete camera file (missing {e.args[0]})", file=str(path)) from None
-        except (zipfile.BadZipFile, zlib.error, OSError, EOFError, ValueError) as e:
-            self._drop(path)
-            raise InputError(f"damaged camera file: {' '.join(str(e).split())}", file=str(path)) from None
-        finally:
-            if self.max_open <= 1:
-                self.close()
+            with _read_errors(path):
+                zf = self._zip(path)
+                return [zf.read(member_name(sample, c)) for c in cameras]
+        except InputError:
+            self._drop(path)  # opened anew next time
+            raise
 
     def _zip(self, path: Path) -> zipfile.ZipFile:
+        if self._pid != os.getpid():  # forked: the parent's files are the parent's
+            self._open, self._pid = {}, os.getpid()
         zf = self._open.pop(path, None)
         if zf is None:
-            while len(self._open) >= max(self.max_open, 1):
+            while len(self._open) >= self.max_open:
                 self._open.pop(next(iter(self._open))).close()
             zf = zipfile.ZipFile(path)
         self._open[path] = zf  # now the most recently used
@@ -257,10 +278,7 @@ class CameraFileReader:
             self._open.popitem()[1].close()
 
     def __getstate__(self) -> dict:
-        return {"max_open": self.max_open, "_open": {}}
-
-    def __del__(self) -> None:
-        self.close()
+        return {"max_open": self.max_open, "_open": {}, "_pid": -1}
 
 
 # ---------------------------------------------------------------------------------------- manifest

@@ -13,9 +13,13 @@ from multipark.scenes.model import Scene
 
 
 def _init_worker(threads: int) -> None:
-    """Per worker process: torch threads (two workers on two cores must not each take both)."""
+    """Per worker process: torch threads (two workers on two cores must not each take both) and the allocator
+    as the ``multipark`` entry point sets it."""
     import torch
 
+    from multipark.allocator import keep_freed_memory
+
+    keep_freed_memory()
     torch.set_num_threads(threads)
 
 
