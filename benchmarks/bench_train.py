@@ -45,6 +45,8 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
 
+from multipark.allocator import MMAP_THRESHOLD, TRIM_THRESHOLD  # noqa: E402
+
 
 def parse_variant(text: str) -> dict:
     """``LABEL[@TREE][:KEY=VALUE,...]`` -> ``{"label", "tree", "overrides"}``."""
@@ -175,9 +177,9 @@ def main() -> None:
             v["procs"] = int(v["overrides"].get("processes", _config_processes(tree, args.config)))
         threads = args.threads if "num_threads" in v["overrides"] else max(1, args.threads // v["procs"])
         env["PYTHONPATH"] = str(tree)
-        # glibc's allocator as `multipark train` sets it (multipark/allocator.py), for trees without that module too
-        env.setdefault("MALLOC_MMAP_THRESHOLD_", str(1 << 30))
-        env.setdefault("MALLOC_TRIM_THRESHOLD_", str((1 << 31) - 1))
+        # glibc's allocator as `multipark train` sets it, through the environment for trees without that module too
+        env.setdefault("MALLOC_MMAP_THRESHOLD_", str(MMAP_THRESHOLD))
+        env.setdefault("MALLOC_TRIM_THRESHOLD_", str(TRIM_THRESHOLD))
         for seed in seeds:
             run_dir = work / "runs" / f"{v['label']}-seed{seed}"
             if run_dir.exists():

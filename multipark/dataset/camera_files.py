@@ -193,20 +193,6 @@ def camera_file_problem(camera_dir: str | os.PathLike, index: int, want: dict) -
         return "missing" if e.reason == "missing camera file" else str(e)
 
 
-def read_sample_jpegs(camera_dir: str | os.PathLike, index: int, sample: int, cameras: tuple[str, ...]) -> list[bytes]:
-    """The JPEG bytes of one sample's images, in ``cameras`` order (each member's CRC-32 checked on reading).
-
-    Opens the file for this one read; :class:`CameraFileReader` keeps files open for many.
-
-    Raises:
-        InputError: the file is missing, unreadable or damaged (naming it).
-    """
-    path = camera_path(camera_dir, index)
-    with _read_errors(path):
-        with zipfile.ZipFile(path) as zf:
-            return [zf.read(member_name(sample, c)) for c in cameras]
-
-
 @contextlib.contextmanager
 def _read_errors(path: Path):
     """Turn what reading the camera file ``path`` raises into one-line :class:`InputError` s naming it."""
@@ -242,7 +228,7 @@ class CameraFileReader:
         self._pid = os.getpid()  # the process whose files ``_open`` holds
 
     def read(self, camera_dir: str | os.PathLike, index: int, sample: int, cameras: tuple[str, ...]) -> list[bytes]:
-        """As :func:`read_sample_jpegs`.
+        """The JPEG bytes of one sample's images, in ``cameras`` order (each member's CRC-32 checked on reading).
 
         Raises:
             InputError: the file is missing, unreadable or damaged (naming it).
