@@ -51,9 +51,11 @@ from multipark.scenes.model import Scene
 # The probability from which a cell of a camera network's own OCC head counts as occupied for the
 # beam and the safety selection (``occ_threshold``, ``multipark plan --occ-threshold``) by default.
 # Chosen for the shipped camera checkpoint on a tuning set by the rule written before its results
-# (docs/benchmarks/camera_threshold.md: benchmarks/bench_camera_planning.py, seed 2024, 50 scenes a
-# level): 0.3 parked 0.66 of the 150 scenes, 0.4 0.65 with more collisions, 0.5 0.61.
-CAMERA_OCC_THRESHOLD = 0.3
+# (docs/benchmarks/camera_threshold.md's rule, applied in docs/benchmarks/camera_options_ab.md:
+# benchmarks/bench_camera_planning.py, seed 2024, 100 scenes a level, thresholds 0.1-0.7): 0.1 parked
+# 0.68 of the 300 scenes with a collision rate of 0.18; 0.4 parked 0.66 (within 0.02) but collided 0.33,
+# 0.3 0.65 / 0.32. 0.1 is the grid's lowest threshold.
+CAMERA_OCC_THRESHOLD = 0.1
 
 
 class CameraPlanner:
