@@ -8,8 +8,9 @@ scored against the true rasters within ``--radius`` m of the ego
 (:func:`multipark.camera.perception.perception_iou`, as ``scripts/camera_card.py`` does). Camera
 options (``model.camera_heights``, ``model.camera_head_skip``) are compared this way before one is
 chosen for the shipped camera checkpoint. ``--thresholds 0.3,0.4,0.5`` scores the same predictions
-with a cell counted set from each probability in turn (one table each): the planner's OCC
-threshold (``CameraPlanner.occ_threshold``) is chosen on this tuning set too. Prints Markdown tables
+with a cell counted set from each probability in turn (one table each); the planner's OCC
+threshold (``CameraPlanner.occ_threshold``) is chosen by planning, with
+``benchmarks/bench_camera_planning.py``. Prints Markdown tables
 with machine information (``--out`` also writes them).
 
     python benchmarks/bench_camera_perception.py --checkpoint floor=runs/cam_floor/final.pt \

@@ -11,8 +11,11 @@ threshold, as ``multipark plan --checkpoint camera`` does. ``--workers K`` runs 
 once in single-threaded processes. Prints a Markdown table with machine information and a Wilson
 95 % interval on every success rate (``--out`` also writes it).
 
-    python benchmarks/bench_camera_planning.py --checkpoint runs/cam/weights.pt --n 50 --seed 2024 \
-        --thresholds 0.3,0.4,0.5 --workers 2 --out runs/tune/camera_threshold.md
+    python benchmarks/bench_camera_planning.py --checkpoint runs/cam/weights.pt --n 100 --seed 2024 \
+        --thresholds 0.1,0.2,0.3,0.4,0.5,0.6,0.7 --workers 2 --out runs/tune/camera_threshold.md
+
+(the grid and the 300 scenes over which the camera planner's default threshold was chosen,
+docs/benchmarks/camera_options_ab.md).
 """
 
 from __future__ import annotations
@@ -38,6 +41,8 @@ from multipark.metrics.interval import wilson  # noqa: E402
 
 DIFFICULTIES = ("normal", "complex", "extreme")
 
+
+THRESHOLD_GRID = "0.1,0.2,0.3,0.4,0.5,0.6,0.7"  # the grid the default threshold was chosen over
 
 def _run(difficulty: str, checkpoint: str, n: int, seed: int, camera_seed: int, thresholds: tuple[float, ...]
          ) -> list[dict]:
@@ -69,10 +74,11 @@ def _run(difficulty: str, checkpoint: str, n: int, seed: int, camera_seed: int, 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--checkpoint", default="camera", help="camera-mode weights (default: the shipped 'camera')")
-    ap.add_argument("--n", type=int, default=50, help="scenes per difficulty (default: 50)")
+    ap.add_argument("--n", type=int, default=100, help="scenes per difficulty (default: 100)")
     ap.add_argument("--seed", type=int, default=2024, help="scene seed (default: 2024; not the test suites' 1001)")
     ap.add_argument("--camera-seed", type=int, default=0, help="seed of the rendered images' look (default: 0)")
-    ap.add_argument("--thresholds", default="0.3,0.4,0.5", help="comma-separated OCC thresholds (default: 0.3,0.4,0.5)")
+    ap.add_argument("--thresholds", default=THRESHOLD_GRID,
+                    help=f"comma-separated OCC thresholds (default: {THRESHOLD_GRID})")
     ap.add_argument("--workers", type=int, default=1, help="difficulties planned at once (default: 1)")
     ap.add_argument("--out", default="", help="also write the table here")
     args = ap.parse_args()

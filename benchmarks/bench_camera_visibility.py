@@ -59,7 +59,9 @@ def main() -> None:
     ap.add_argument("--scenes", default="", help="a scene file instead of generated scenes")
     ap.add_argument("--camera-seed", type=int, default=0, help="seed of the rendered images' look (default: 0)")
     ap.add_argument("--radius", type=float, default=10.0, help="half side of the scored box [m] (default: 10)")
-    ap.add_argument("--threshold", type=float, default=0.3, help="OCC probability counted set (default: 0.3)")
+    ap.add_argument("--threshold", type=float, default=0.3,
+                    help="OCC probability counted set (default: 0.3, the camera planner's threshold when "
+                         "docs/benchmarks/camera_visibility.md was measured; its default now: CAMERA_OCC_THRESHOLD)")
     ap.add_argument("--min-hits", type=int, default=3, help="rays that make an obstacle seen (default: 3)")
     ap.add_argument("--snap", type=float, default=0.05, help="[m] a hit within this of an obstacle is on it")
     ap.add_argument("--out", default="")

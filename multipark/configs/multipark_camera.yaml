@@ -11,7 +11,7 @@
 # The camera options were chosen on a tuning set (docs/benchmarks/camera_options_ab.md): the multi-plane
 # IPM (camera_heights), and token_pool 2 so that the whole decoder starts from the raster model.
 # 8500 steps: 119 min of optimizer steps on a 2-core AMD EPYC at about 0.84 s a step (its card); the same
-# machine ran this recipe with loss.occ_kind_weight 3 at about 1.03 s a step on another day (docs/benchmarks/camera_options_ab.md).
+# machine ran this recipe with loss.occ_kind_weight 3 at about 1.02 s a step on another day (docs/benchmarks/camera_options_ab.md).
 base: multipark_cpu
 model:
   input_mode: camera

@@ -54,7 +54,8 @@ from multipark.scenes.model import Scene
 # (docs/benchmarks/camera_threshold.md's rule, applied in docs/benchmarks/camera_options_ab.md:
 # benchmarks/bench_camera_planning.py, seed 2024, 100 scenes a level, thresholds 0.1-0.7): 0.1 parked
 # 0.68 of the 300 scenes with a collision rate of 0.18; 0.4 parked 0.66 (within 0.02) but collided 0.33,
-# 0.3 0.65 / 0.32. 0.1 is the grid's lowest threshold.
+# 0.3 0.65 / 0.32. 0.1 is the grid's lowest threshold. It costs plan time in the hard scenes (more
+# candidates fail the selection): median 425 ms against 123 ms at 0.3 on the tuning set's complex scenes.
 CAMERA_OCC_THRESHOLD = 0.1
 
 
