@@ -40,9 +40,8 @@ from multipark.io.atomic import write_bytes_atomic  # noqa: E402
 from multipark.metrics.interval import wilson  # noqa: E402
 
 DIFFICULTIES = ("normal", "complex", "extreme")
-
-
 THRESHOLD_GRID = "0.1,0.2,0.3,0.4,0.5,0.6,0.7"  # the grid the default threshold was chosen over
+
 
 def _run(difficulty: str, checkpoint: str, n: int, seed: int, camera_seed: int, thresholds: tuple[float, ...]
          ) -> list[dict]:

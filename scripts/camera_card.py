@@ -305,13 +305,10 @@ def main() -> None:
                      + (f" ({per_k / 1e6:.1f} MB per 1,000 samples)" if per_k else "")
                      + (f"; validation `{val_dir}/cameras` {val_cams['bytes'] / 1e6:,.1f} MB" if val_cams else "")
                      + ".")
-    if minutes is None:
-        lines.append(f"- Training time: not measured here (no training log `train.csv` in `{run}`), "
-                     f"{procs} process(es) of {config.get('num_threads', '?')} thread(s).")
-    else:
-        lines.append(f"- Training time: {minutes:.1f} min of optimizer steps "
-                     f"(`{run}/train.csv`: logged seconds per step x steps; data generation and image rendering "
-                     f"excluded), {procs} process(es) of {config.get('num_threads', '?')} thread(s).")
+    took = (f"not measured here (no training log `train.csv` in `{run}`)" if minutes is None else
+            f"{minutes:.1f} min of optimizer steps (`{run}/train.csv`: logged seconds per step x steps; data "
+            f"generation and image rendering excluded)")
+    lines.append(f"- Training time: {took}, {procs} process(es) of {config.get('num_threads', '?')} thread(s).")
     lines.append("")
     if args.note:
         lines += [args.note, ""]

@@ -38,8 +38,8 @@ from multipark.scenes.model import DIFFICULTIES, Scene
 
 HEADS = ("occ", "psd")
 DEFAULT_RADIUS = 10.0  # [m] half side of the scored box around the ego
-DEFAULT_THRESHOLD = 0.5  # probability from which a predicted cell counts as set (the camera planner's own:
-# multipark.planner.camera_planner.CAMERA_OCC_THRESHOLD)
+DEFAULT_THRESHOLD = 0.5  # probability from which a predicted cell counts as set, unless told otherwise
+# (the camera planner reads its heads at its own: multipark.planner.camera_planner.CAMERA_OCC_THRESHOLD)
 
 
 # ---------------------------------------------------------------------------- network and truth
